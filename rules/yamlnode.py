@@ -1,0 +1,308 @@
+"""Stage 1: strict YAML 1.2 text -> a tree of positioned nodes.
+
+Rule files are untrusted. This reader is built on the YAML *event* stream of
+``ruamel.yaml`` (pure-Python parser) and never constructs Python objects from
+tags, so nothing in a file can run code. It also refuses what a rule table has
+no use for and what makes YAML dangerous or ambiguous:
+
+* any explicit tag (``!!python/object``, ``!!str``, ``!custom``);
+* anchors and aliases (the "billion laughs" alias bomb);
+* duplicate mapping keys (both lines are named);
+* more than one document;
+* plain scalars that YAML 1.1 and YAML 1.2 read differently: ``yes/no/on/off/y/n``,
+  numbers with a leading zero (``010``), base-60 numbers (``12:30``), exponents
+  without a dot and sign (``1e3``), and non-finite numbers (``.nan``, ``.inf``).
+
+Plain scalars are resolved by the YAML 1.2 core schema; quoted scalars are
+strings.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+from ruamel.yaml import YAML
+from ruamel.yaml import events as ev
+from ruamel.yaml.error import MarkedYAMLError, YAMLError
+
+from .errors import Loc, RuleError, YamlError
+
+Scalar = str | int | float | bool | None
+
+
+@dataclass
+class Node:
+    """A YAML node and where it starts."""
+
+    loc: Loc
+
+
+@dataclass
+class ScalarNode(Node):
+    value: Scalar
+    raw: str
+    style: str | None  # None = plain, "'" or '"' quoted, "|" / ">" block
+
+
+@dataclass
+class SeqNode(Node):
+    items: list[Node] = field(default_factory=list)
+
+
+@dataclass
+class MapNode(Node):
+    items: list[tuple[ScalarNode, Node]] = field(default_factory=list)
+
+    def get(self, key: str) -> Node | None:
+        for k, v in self.items:
+            if k.value == key:
+                return v
+        return None
+
+    def key_node(self, key: str) -> ScalarNode | None:
+        for k, _ in self.items:
+            if k.value == key:
+                return k
+        return None
+
+
+_INT = re.compile(r"[-+]?[0-9]+\Z")
+_FLOAT = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?\Z")
+_FLOAT_BOTH = re.compile(r"[-+]?([0-9]+\.[0-9]*|\.[0-9]+)([eE][-+][0-9]+)?\Z")
+_BASE60 = re.compile(r"[-+]?[0-9][0-9_]*(:[0-5]?[0-9])+(\.[0-9_]*)?\Z")
+_YAML11_BOOL = {"yes", "no", "on", "off", "y", "n"}
+_NONFINITE = re.compile(r"[-+]?\.(inf|nan)\Z", re.IGNORECASE)
+_OTHER_BASES = re.compile(r"[-+]?0[oxb][0-9a-fA-F_]+\Z")
+
+MAX_NODES = 20_000
+MAX_DEPTH = 40
+
+
+def resolve_plain(raw: str, loc: Loc) -> Scalar:
+    """Resolve a plain scalar by the YAML 1.2 core schema, refusing 1.1 traps."""
+    low = raw.lower()
+    if raw in ("", "~") or low == "null":
+        return None
+    if low in ("true", "false"):
+        return low == "true"
+    if low in _YAML11_BOOL:
+        raise YamlError(
+            f"'{raw}' is a boolean in YAML 1.1 but a string in YAML 1.2; write true or false, "
+            f"or quote it ('{raw}') if you mean the text",
+            loc,
+        )
+    if _NONFINITE.match(raw):
+        raise YamlError(f"'{raw}' is not a finite number; rule tables need finite numbers", loc)
+    if _OTHER_BASES.match(raw):
+        raise YamlError(f"'{raw}': write numbers in decimal", loc)
+    if _BASE60.match(raw):
+        raise YamlError(
+            f"'{raw}' is a base-60 number in YAML 1.1 and a string in YAML 1.2; "
+            "quote it if you mean the text, or write the number in decimal",
+            loc,
+        )
+    if _INT.match(raw):
+        digits = raw.lstrip("+-")
+        if len(digits) > 1 and digits.startswith("0"):
+            raise YamlError(
+                f"'{raw}' has a leading zero: YAML 1.1 reads it as octal "
+                f"({_octal(digits)}), YAML 1.2 as {int(digits)}; write it without the zero",
+                loc,
+            )
+        if len(digits) > 30:
+            raise YamlError(f"'{raw}': integer too large", loc)
+        return int(raw)
+    if _FLOAT.match(raw):
+        if not _FLOAT_BOTH.match(raw):
+            raise YamlError(
+                f"'{raw}' is a string in YAML 1.1 and a number in YAML 1.2; "
+                f"write it with a dot and a signed exponent (e.g. {_canon(raw)}) or without exponent",
+                loc,
+            )
+        value = float(raw)
+        if not math.isfinite(value):
+            raise YamlError(f"'{raw}' is not a finite number", loc)
+        return value
+    return raw
+
+
+def _octal(digits: str) -> str:
+    try:
+        return str(int(digits, 8))
+    except ValueError:
+        return "invalid"
+
+
+def _canon(raw: str) -> str:
+    try:
+        return f"{float(raw):.1e}".replace("e+0", "e+").replace("e-0", "e-")
+    except ValueError:
+        return raw
+
+
+def _loc(file: str, mark: Any) -> Loc:
+    return Loc(file, int(mark.line) + 1, int(mark.column) + 1)
+
+
+def parse_yaml(text: str, file: str) -> Node:
+    """Parse ``text`` into a node tree; raise :class:`YamlError` on the first problem.
+
+    Parameters
+    ----------
+    text : str
+        The whole file, already decoded.
+    file : str
+        Name used in locations.
+
+    Examples
+    --------
+    >>> node = parse_yaml("a: 1\\nb: [x, 2.5]\\n", "t.yaml")
+    >>> node.items[1][1].items[1].value
+    2.5
+    """
+    yaml = YAML(typ="safe", pure=True)
+    try:
+        events = yaml.parse(io.StringIO(text))
+        return _build(events, file)
+    except RuleError:
+        raise
+    except MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        loc = _loc(file, mark) if mark is not None else Loc(file, 1, 1)
+        problem = exc.problem or exc.context or "invalid YAML"
+        raise YamlError(f"invalid YAML: {problem}", loc) from None
+    except YAMLError as exc:
+        raise YamlError(f"invalid YAML: {exc}", Loc(file, 1, 1)) from None
+    except RecursionError:
+        raise YamlError("YAML nested too deeply", Loc(file, 1, 1)) from None
+
+
+def _build(events: Any, file: str) -> Node:
+    stack: list[Node] = []
+    pending_key: list[ScalarNode | None] = []
+    seen_keys: list[dict[Any, ScalarNode]] = []
+    root: Node | None = None
+    documents = 0
+    count = 0
+
+    def attach(node: Node) -> None:
+        nonlocal root
+        if not stack:
+            root = node
+            return
+        parent = stack[-1]
+        if isinstance(parent, SeqNode):
+            parent.items.append(node)
+            return
+        assert isinstance(parent, MapNode)
+        key = pending_key[-1]
+        if key is None:
+            if not isinstance(node, ScalarNode):
+                raise YamlError("mapping keys must be plain names, not collections", node.loc)
+            if not isinstance(node.value, str):
+                raise YamlError(
+                    f"mapping key {node.raw!r} is not a name; quote it if you mean the text",
+                    node.loc,
+                )
+            first = seen_keys[-1].get(node.value)
+            if first is not None:
+                raise YamlError(
+                    f"duplicate key '{node.value}' (first defined at line {first.loc.line})",
+                    node.loc,
+                )
+            seen_keys[-1][node.value] = node
+            pending_key[-1] = node
+        else:
+            parent.items.append((key, node))
+            pending_key[-1] = None
+
+    for event in events:
+        if isinstance(event, ev.DocumentStartEvent):
+            documents += 1
+            if documents > 1:
+                raise YamlError(
+                    "more than one YAML document; a rule file holds one table",
+                    _loc(file, event.start_mark),
+                )
+            continue
+        if isinstance(event, ev.AliasEvent):
+            raise YamlError(
+                f"alias '*{event.anchor}' is not allowed: rule files may not use anchors or "
+                "aliases (they can blow a small file up into a huge one)",
+                _loc(file, event.start_mark),
+            )
+        if isinstance(event, (ev.ScalarEvent, ev.SequenceStartEvent, ev.MappingStartEvent)):
+            loc = _loc(file, event.start_mark)
+            count += 1
+            if count > MAX_NODES:
+                raise YamlError(f"document has more than {MAX_NODES} nodes", loc)
+            if event.anchor is not None:
+                raise YamlError(
+                    f"anchor '&{event.anchor}' is not allowed: rule files may not use anchors "
+                    "or aliases",
+                    loc,
+                )
+            tag = event.tag
+            if tag is not None and not (isinstance(event, ev.ScalarEvent) and tag == "!"):
+                shown = tag.replace("tag:yaml.org,2002:", "!!")
+                raise YamlError(
+                    f"tag '{shown}' is not allowed: rule files use plain YAML values only",
+                    loc,
+                )
+            if isinstance(event, ev.ScalarEvent):
+                style = event.style
+                raw = str(event.value)
+                value: Scalar = resolve_plain(raw, loc) if style is None and tag is None else raw
+                attach(ScalarNode(loc, value, raw, style))
+            else:
+                if len(stack) >= MAX_DEPTH:
+                    raise YamlError(f"YAML nested deeper than {MAX_DEPTH} levels", loc)
+                node: Node = SeqNode(loc) if isinstance(event, ev.SequenceStartEvent) else MapNode(loc)
+                attach(node)
+                stack.append(node)
+                if isinstance(node, MapNode):
+                    pending_key.append(None)
+                    seen_keys.append({})
+            continue
+        if isinstance(event, (ev.SequenceEndEvent, ev.MappingEndEvent)):
+            done = stack.pop()
+            if isinstance(done, MapNode):
+                pending_key.pop()
+                seen_keys.pop()
+    if root is None:
+        raise YamlError(
+            "empty rule file: expected a mapping with 'table', 'vehicle', 'states', "
+            "'transitions', ...",
+            Loc(file, 1, 1),
+        )
+    return root
+
+
+def to_plain(node: Node) -> Any:
+    """The node tree as plain Python data (for JSON Schema validation)."""
+    if isinstance(node, ScalarNode):
+        return node.value
+    if isinstance(node, SeqNode):
+        return [to_plain(n) for n in node.items]
+    assert isinstance(node, MapNode)
+    return {k.value: to_plain(v) for k, v in node.items}
+
+
+def node_at(root: Node, path: list[str | int]) -> Node:
+    """The deepest node along ``path`` (mapping keys and sequence indices)."""
+    node = root
+    for part in path:
+        if isinstance(node, MapNode) and isinstance(part, str):
+            child = node.get(part)
+            if child is None:
+                break
+            node = child
+        elif isinstance(node, SeqNode) and isinstance(part, int) and part < len(node.items):
+            node = node.items[part]
+        else:
+            break
+    return node

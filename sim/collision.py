@@ -1,0 +1,293 @@
+"""Collision and clearance: vehicle footprint against every obstacle, without tunnelling.
+
+Swept-region guarantee
+----------------------
+Between two simulator steps the vehicle moves rigidly along a circular arc
+(or a straight line) of the rear-axle reference. Every body point ``q`` moves
+on an arc of the same turning angle ``dphi`` from ``q0 in F0`` to ``q1 in
+F1`` (the footprints at the two poses). Hence
+
+* the chord ``[q0, q1]`` lies in ``hull(F0 u F1)`` (the convex hull of both
+  footprints), and
+* the arc deviates from its chord by at most its sagitta
+  ``c / 2 * tan(|dphi| / 4)``, where ``c`` is the chord length; the farthest
+  body point from the turning centre is a corner, so the largest corner
+  chord ``c_max`` bounds every chord.
+
+So the region swept during the step is contained in ``hull(F0 u F1)``
+enlarged by ``c_max / 2 * tan(|dphi| / 4)`` (a mitred buffer of a convex
+polygon contains the round one). An obstacle that does not meet this
+polygon was not touched during the step, whatever its thickness: no
+tunnelling. The check is conservative by at most the sagitta, which is
+~1e-3 mm at the paper's speeds with ``dt = 0.02 s``. Steps turning more than
+``max_turn`` are split into sub-steps.
+
+Touching counts as a collision (shapely ``intersects``): a clearance of
+exactly 0 is a contact.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+
+from .vehicle import Pose, VehicleParams, footprint_corners_np
+from .world import World
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Contact:
+    """First contact between the vehicle and an obstacle.
+
+    Attributes
+    ----------
+    obstacle : str
+        Name of the obstacle hit.
+    point : tuple of float
+        A point of the contact region [mm].
+    t : float
+        Time of first contact [s] (bisected inside the step).
+    pose : Pose
+        Vehicle pose at the contact time.
+    """
+
+    obstacle: str
+    point: tuple[float, float]
+    t: float
+    pose: Pose
+
+
+def swept_polygon(
+    pose0: Pose, pose1: Pose, vehicle: VehicleParams, max_turn: float = math.radians(20.0)
+) -> shapely.Geometry:
+    """Polygon containing every point the body covers moving from ``pose0`` to ``pose1``.
+
+    Parameters
+    ----------
+    pose0, pose1 : Pose
+        Consecutive poses joined by a constant-curvature motion.
+    vehicle : VehicleParams
+    max_turn : float
+        Largest heading change [rad] handled in one piece; larger turns are
+        split (by linear interpolation of the pose, valid for arcs).
+
+    Returns
+    -------
+    shapely geometry
+        See the module docstring for the containment argument.
+    """
+    dphi = pose1.phi - pose0.phi
+    n = max(1, math.ceil(abs(dphi) / max_turn))
+    if n > 1:
+        # intermediate poses on the arc: the rear axle moves on the circle,
+        # reconstruct from the chord geometry (exact for arcs)
+        pieces = []
+        poses = _arc_poses(pose0, pose1, n)
+        for a, b in zip(poses[:-1], poses[1:], strict=True):
+            pieces.append(swept_polygon(a, b, vehicle, max_turn))
+        return shapely.union_all(pieces)
+    c0 = vehicle.corners(pose0)
+    c1 = vehicle.corners(pose1)
+    hull = shapely.convex_hull(shapely.multipoints(np.vstack([c0, c1])))
+    if dphi != 0.0:
+        c_max = float(np.max(np.hypot(*(c1 - c0).T)))
+        sag = c_max / 2 * math.tan(abs(dphi) / 4)
+        if sag > 0:
+            hull = shapely.buffer(hull, sag, join_style="mitre", mitre_limit=10.0)
+    return hull
+
+
+def _arc_poses(pose0: Pose, pose1: Pose, n: int) -> list[Pose]:
+    """``n + 1`` poses along the constant-curvature motion from ``pose0`` to ``pose1``."""
+    dphi = pose1.phi - pose0.phi
+    dx, dy = pose1.x - pose0.x, pose1.y - pose0.y
+    chord = math.hypot(dx, dy)
+    mid = pose0.phi + dphi / 2
+    # signed arc length: chord = ds * sinc(dphi/2); sign from the direction vs heading
+    sign = 1.0 if (dx * math.cos(mid) + dy * math.sin(mid)) >= 0 else -1.0
+    sinc = 1.0 if abs(dphi) < 1e-9 else math.sin(dphi / 2) / (dphi / 2)
+    ds = sign * chord / sinc
+    out = []
+    for k in range(n + 1):
+        f = k / n
+        dph = dphi * f
+        s = ds * f
+        sc = 1.0 if abs(dph) < 1e-9 else math.sin(dph / 2) / (dph / 2)
+        m = pose0.phi + dph / 2
+        out.append(Pose(pose0.x + s * sc * math.cos(m), pose0.y + s * sc * math.sin(m),
+                        pose0.phi + dph))
+    return out
+
+
+class CollisionChecker:
+    """Checks steps against the obstacles of a world and keeps minimum clearances.
+
+    Parameters
+    ----------
+    world : World
+    vehicle : VehicleParams
+
+    Attributes
+    ----------
+    min_clearance : ndarray
+        Smallest distance [mm] seen so far between the footprint and each
+        obstacle (order of ``world.obstacles``).
+    """
+
+    def __init__(self, world: World, vehicle: VehicleParams) -> None:
+        self.world = world
+        self.vehicle = vehicle
+        self.names = world.names
+        self.polygons = world.polygons
+        self.min_clearance = np.full(len(self.names), np.inf)
+
+    def clearance(self, pose: Pose) -> FloatArray:
+        """Distance [mm] from the footprint at ``pose`` to each obstacle (0 when touching)."""
+        if len(self.names) == 0:
+            return np.zeros(0)
+        fp = self.vehicle.footprint(pose)
+        return np.asarray(shapely.distance(fp, self.polygons), dtype=float)
+
+    def observe(self, pose: Pose) -> FloatArray:
+        """Record the clearances at ``pose`` into :attr:`min_clearance` and return them."""
+        d = self.clearance(pose)
+        np.minimum(self.min_clearance, d, out=self.min_clearance)
+        return d
+
+    def hits(self, pose0: Pose, pose1: Pose, clear0: FloatArray | None = None) -> list[int]:
+        """Indices of obstacles met while moving from ``pose0`` to ``pose1``.
+
+        Parameters
+        ----------
+        pose0, pose1 : Pose
+            Consecutive poses.
+        clear0 : ndarray, optional
+            Clearances at ``pose0``; obstacles farther than the largest corner
+            displacement plus sagitta are skipped (they cannot be reached).
+        """
+        if len(self.names) == 0:
+            return []
+        c0 = self.vehicle.corners(pose0)
+        c1 = self.vehicle.corners(pose1)
+        dphi = abs(pose1.phi - pose0.phi)
+        reach = float(np.max(np.hypot(*(c1 - c0).T)))
+        reach += reach / 2 * math.tan(dphi / 4) + 1e-6
+        if clear0 is not None and dphi <= math.radians(20.0):
+            cand = np.nonzero(clear0 <= reach)[0]
+            if cand.size == 0:
+                return []
+        else:
+            cand = np.arange(len(self.names))
+        swept = swept_polygon(pose0, pose1, self.vehicle)
+        hit = shapely.intersects(swept, self.polygons[cand])
+        return [int(i) for i in cand[np.asarray(hit, dtype=bool)]]
+
+    def first_contact(
+        self,
+        pose_at: Callable[[float], Pose],
+        t0: float,
+        dt: float,
+        candidates: list[int],
+        iterations: int = 30,
+    ) -> Contact:
+        """Bisect the time of first contact inside one step.
+
+        Parameters
+        ----------
+        pose_at : callable
+            ``pose_at(tau)`` is the pose ``tau`` seconds after the start of the
+            step (``0 <= tau <= dt``).
+        t0 : float
+            Time at the start of the step [s].
+        dt : float
+            Step length [s].
+        candidates : list of int
+            Obstacles reported by :meth:`hits`.
+        iterations : int
+            Bisection steps (time resolution ``dt / 2**iterations``).
+        """
+        p0 = pose_at(0.0)
+        lo, hi = 0.0, dt
+        cand = np.asarray(candidates, dtype=np.intp)
+
+        def met(tau: float) -> NDArray[np.bool_]:
+            return np.asarray(
+                shapely.intersects(swept_polygon(p0, pose_at(tau), self.vehicle),
+                                   self.polygons[cand]),
+                dtype=bool,
+            )
+
+        if met(0.0).any():  # already touching at the start of the step
+            hi = 0.0
+        else:
+            for _ in range(iterations):
+                mid = (lo + hi) / 2
+                if met(mid).any():
+                    hi = mid
+                else:
+                    lo = mid
+        pose = pose_at(hi)
+        flags = met(hi)
+        idx = int(cand[int(np.argmax(flags))]) if flags.any() else int(cand[0])
+        poly = self.polygons[idx]
+        region = shapely.intersection(self.vehicle.footprint(pose), poly)
+        if region.is_empty:
+            region = shapely.intersection(swept_polygon(p0, pose, self.vehicle), poly)
+        if region.is_empty:  # numerical corner case: nearest points
+            region = shapely.shortest_line(self.vehicle.footprint(pose), poly)
+        pt = region.representative_point()
+        return Contact(self.names[idx], (float(pt.x), float(pt.y)), t0 + hi, pose)
+
+
+# ---------------------------------------------------------------- batch helpers
+def footprint_polygons(
+    x: ArrayLike, y: ArrayLike, phi: ArrayLike, vehicle: VehicleParams
+) -> NDArray[np.object_]:
+    """Footprint polygons of many poses (numpy object array of shapely polygons)."""
+    corners = footprint_corners_np(x, y, phi, vehicle)
+    return np.asarray(shapely.polygons(corners))
+
+
+def swept_polygons_np(
+    x0: ArrayLike,
+    y0: ArrayLike,
+    phi0: ArrayLike,
+    x1: ArrayLike,
+    y1: ArrayLike,
+    phi1: ArrayLike,
+    vehicle: VehicleParams,
+) -> NDArray[np.object_]:
+    """Swept-region polygons of many steps at once (same bound as :func:`swept_polygon`).
+
+    Valid for per-step heading changes below ~20 deg (no sub-stepping here).
+    """
+    c0 = footprint_corners_np(x0, y0, phi0, vehicle)
+    c1 = footprint_corners_np(x1, y1, phi1, vehicle)
+    pts = np.concatenate([c0, c1], axis=-2)  # (..., 8, 2)
+    hull = shapely.convex_hull(shapely.multipoints(pts))
+    dphi = np.abs(np.asarray(phi1, dtype=float) - np.asarray(phi0, dtype=float))
+    c_max = np.max(np.hypot(c1[..., 0] - c0[..., 0], c1[..., 1] - c0[..., 1]), axis=-1)
+    sag = c_max / 2 * np.tan(dphi / 4)
+    buffered = shapely.buffer(hull, sag, join_style="mitre", mitre_limit=10.0)
+    return np.asarray(np.where(sag > 0, buffered, hull))
+
+
+def intersects_matrix(polys: ArrayLike, obstacles: ArrayLike) -> NDArray[np.bool_]:
+    """``(N, M)`` booleans: polygon i meets obstacle j (touching included)."""
+    p = np.asarray(polys, dtype=object).reshape(-1, 1)
+    o = np.asarray(obstacles, dtype=object).reshape(1, -1)
+    return np.asarray(shapely.intersects(p, o), dtype=bool)
+
+
+def clearance_matrix(polys: ArrayLike, obstacles: ArrayLike) -> FloatArray:
+    """``(N, M)`` distances [mm] between polygon i and obstacle j."""
+    p = np.asarray(polys, dtype=object).reshape(-1, 1)
+    o = np.asarray(obstacles, dtype=object).reshape(1, -1)
+    return np.asarray(shapely.distance(p, o), dtype=float)

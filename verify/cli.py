@@ -1,0 +1,96 @@
+"""The ``baliza`` command line.
+
+Exit codes (documented in the README):
+
+0  success: valid / all proved / nothing found
+1  a property is violated (a counterexample or witness was found)
+2  invalid input (bad rule file, bad option)
+3  inconclusive (some result is unknown: solver timeout, abstraction)
+
+Each sub-command lives in its own module exposing ``add_parser(subparsers)``;
+heavy imports (z3, matplotlib, shapely) happen inside the command functions so
+``baliza validate`` stays fast enough for an editor or a pre-commit hook.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+from collections.abc import Sequence
+
+from rules.errors import RuleError, RuleErrors
+
+EXIT_OK = 0
+EXIT_VIOLATED = 1
+EXIT_INVALID = 2
+EXIT_UNKNOWN = 3
+
+#: modules that contribute sub-commands, in help order
+COMMAND_MODULES: tuple[str, ...] = (
+    "verify.cli_basic",
+    "verify.cli_check",
+    "verify.cli_sim",
+    "verify.cli_search",
+    "verify.cli_sweep",
+)
+
+
+class UsageError(Exception):
+    """A bad command-line value; reported like a rule error with exit code 2."""
+
+
+def report_errors(errors: Sequence[RuleError], stream: object = None) -> None:
+    """Print ``FILE:LINE:COL: error: message`` lines to stderr, one per problem."""
+    out = stream if stream is not None else sys.stderr
+    for e in errors:
+        print(str(e), file=out)  # type: ignore[call-overload]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="baliza",
+        description="Formal rule engine and verification suite for rule-based parking "
+        "controllers.",
+        epilog="exit codes: 0 ok/proved, 1 violated, 2 invalid input, 3 inconclusive",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        module = importlib.import_module(name)
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``baliza`` console script; returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse exits 2 on usage errors, 0 on --help
+        return int(exc.code or 0)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return EXIT_INVALID
+    try:
+        return int(args.func(args))
+    except RuleErrors as exc:
+        report_errors(exc.errors)
+        return EXIT_INVALID
+    except RuleError as exc:
+        report_errors([exc])
+        return EXIT_INVALID
+    except UsageError as exc:
+        print(f"baliza: error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    except BrokenPipeError:
+        return EXIT_OK
+
+
+def dump_json(data: object) -> None:
+    """Print ``data`` as indented JSON on stdout."""
+    print(json.dumps(data, indent=2, sort_keys=False, default=str))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,7 @@
+"""``baliza sweep``: being written; registers nothing yet."""
+
+from typing import Any
+
+
+def add_parser(sub: Any) -> None:
+    return None

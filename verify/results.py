@@ -1,0 +1,106 @@
+"""Verdicts and results: what every check returns.
+
+Every check ends in exactly one verdict:
+
+``proved``
+    z3 found the negation unsatisfiable (or a structural fact holds exactly).
+``violated``
+    a witness was found **and replayed in plain floating point** and confirmed.
+``unknown``
+    the solver timed out, gave up, or only an abstraction was violated and the
+    concrete replay did not confirm it; ``message`` says why.
+
+Some checks are informational (e.g. the implicit "stay" of a state where no
+guard holds): they carry ``severity="info"`` and a ``proved``/``violated``
+verdict still describes the fact found, but do not fail the run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from enum import Enum
+from typing import Any
+
+from rules.errors import Loc
+
+
+class Verdict(str, Enum):
+    PROVED = "proved"
+    VIOLATED = "violated"
+    UNKNOWN = "unknown"
+
+
+@dataclass(frozen=True)
+class Location:
+    file: str
+    line: int
+    column: int
+
+    @classmethod
+    def of(cls, loc: Loc) -> Location:
+        return cls(loc.file, loc.line, loc.col)
+
+
+@dataclass(frozen=True)
+class Result:
+    """One check's outcome.
+
+    Attributes
+    ----------
+    id : str
+        Stable id, e.g. ``guard.overlap.MEASURE.S1.gap-short~S1.gap-found``.
+    kind : str
+        Family of check, e.g. ``guard.overlap``, ``invariant.induction``, ``geometry.tangent``.
+    verdict : Verdict
+    location : Location or None
+        The rule-file element the result is about.
+    message : str
+        Plain words for a reviewer who never saw z3.
+    witness : mapping or None
+        Concrete values (inputs, registers, a trace as a list of steps, ...).
+    severity : {"error", "warning", "info"}
+        How a ``violated`` verdict counts: ``error`` fails the run, ``warning`` and
+        ``info`` are reported only.
+    seconds : float
+        Wall time of the check.
+    """
+
+    id: str
+    kind: str
+    verdict: Verdict
+    location: Location | None
+    message: str
+    witness: Mapping[str, Any] | None = None
+    severity: str = "error"
+    seconds: float = 0.0
+    details: Mapping[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["verdict"] = self.verdict.value
+        return d
+
+
+@dataclass(frozen=True)
+class Report:
+    """All results of one run on one table."""
+
+    table: str
+    file: str
+    results: Sequence[Result]
+    seconds: float = 0.0
+
+    @property
+    def verdict(self) -> Verdict:
+        """``violated`` if any error-severity result is violated, else ``unknown`` if
+        any result is unknown, else ``proved``."""
+        if any(r.verdict is Verdict.VIOLATED and r.severity == "error" for r in self.results):
+            return Verdict.VIOLATED
+        if any(r.verdict is Verdict.UNKNOWN and r.severity == "error" for r in self.results):
+            return Verdict.UNKNOWN
+        return Verdict.PROVED
+
+    @property
+    def exit_code(self) -> int:
+        return {Verdict.PROVED: 0, Verdict.VIOLATED: 1, Verdict.UNKNOWN: 3}[self.verdict]
