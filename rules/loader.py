@@ -43,6 +43,7 @@ from .model import (
     Criterion,
     Input,
     Invariant,
+    Maneuver,
     OutputSpec,
     Register,
     State,
@@ -413,6 +414,14 @@ def build_table(root: Node, file: str) -> tuple[Table, list[RuleError]]:
             e = b.expr(enode, acc_scope, f"acceptance[{i}]({cid}).require", "bool")
             acceptance.append(Criterion(cid, e, _text(item.get("doc")), item.loc))
 
+    maneuver = None
+    node = b.section("maneuver")
+    if isinstance(node, MapNode):
+        arcs_node = node.get("arcs")
+        arcs = tuple(_text(a) for a in arcs_node.items) if isinstance(arcs_node, SeqNode) else ()
+        maneuver = Maneuver(_text(node.get("start")), (arcs[0], arcs[1]),
+                            _text(node.get("gap")), _text(node.get("lateral")), node.loc)
+
     table = Table(
         id=_text(root.get("table")),
         source=_text(root.get("source")),
@@ -427,6 +436,7 @@ def build_table(root: Node, file: str) -> tuple[Table, list[RuleError]]:
         invariants=tuple(invariants),
         acceptance=tuple(acceptance),
         loc=root.loc,
+        maneuver=maneuver,
     )
     return table, b.errors
 
@@ -500,6 +510,23 @@ def validate_table(table: Table, root: Node | None = None) -> list[RuleError]:
                 errors.append(SemanticError(
                     f"unknown state '{s}'{did_you_mean(s, names)}", inv.loc,
                     f"invariants({inv.id}).in"))
+    m = table.maneuver
+    if m is not None:
+        ids = {t.id for t in table.transitions}
+        regs = {r.name for r in table.registers}
+        if m.start not in ids:
+            errors.append(SemanticError(
+                f"unknown transition '{m.start}'{did_you_mean(m.start, ids)}", m.loc,
+                "maneuver.start"))
+        for a in m.arcs:
+            if a not in names:
+                errors.append(SemanticError(
+                    f"unknown state '{a}'{did_you_mean(a, names)}", m.loc, "maneuver.arcs"))
+        for role, reg in (("gap", m.gap), ("lateral", m.lateral)):
+            if reg not in regs:
+                errors.append(SemanticError(
+                    f"unknown register '{reg}'{did_you_mean(reg, regs)}", m.loc,
+                    f"maneuver.{role}"))
     crit_ids: dict[str, Criterion] = {}
     for c in table.acceptance:
         if c.id in crit_ids:

@@ -144,6 +144,27 @@ class Criterion:
 
 
 @dataclass(frozen=True)
+class Maneuver:
+    """Roles of the S-shaped maneuver (for the geometry obligations of Eq. 1 and Eq. 5).
+
+    Attributes
+    ----------
+    start : str
+        Id of the transition that lets the maneuver start (vehicle at I of Eq. 5).
+    arcs : tuple of str
+        States driving the first and the second arc.
+    gap, lateral : str
+        Registers holding p and d [mm].
+    """
+
+    start: str
+    arcs: tuple[str, str]
+    gap: str
+    lateral: str
+    loc: Loc
+
+
+@dataclass(frozen=True)
 class Table:
     """A loaded, validated rule table.
 
@@ -167,6 +188,7 @@ class Table:
     invariants: tuple[Invariant, ...]
     acceptance: tuple[Criterion, ...]
     loc: Loc
+    maneuver: Maneuver | None = None
 
     @property
     def constants(self) -> Mapping[str, float]:

@@ -152,6 +152,12 @@ transitions:
     when: SF3 - SR3 <= 2 * centre_tol
     step: "step 5: the difference between SF3 and SR3 says the centre is reached"
 
+maneuver:                      # roles for the geometry obligations of Eq. 1 and Eq. 5
+  start: S3.go                 # the vehicle is at I; the S-shaped maneuver starts
+  arcs: [ARC1, ARC2]           # step 3 and step 4 arcs
+  gap: p                       # measured gap length [mm]
+  lateral: d                   # lateral distance to the parked row [mm]
+
 invariants:
   - id: steer-limit
     always: abs(steer) <= theta_max
