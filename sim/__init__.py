@@ -1,0 +1,120 @@
+"""baliza simulator: bicycle model, sensors, obstacles, collisions, closed loop, plots.
+
+``sim`` knows no rule table: it drives any :class:`Controller` (see
+:mod:`sim.protocol`). Units everywhere: mm, s, rad.
+
+Main API (re-exported here; the names are stable):
+
+World and vehicle
+    :class:`VehicleParams`, :class:`Pose`, :func:`step_euler`, :func:`step_arc`,
+    :func:`step_euler_np`, :func:`step_arc_np`, :func:`limit_command`,
+    :func:`wrap_angle`; :class:`World` (``World.paper(d, p, ...)``),
+    :class:`Obstacle`, :func:`load_scenario`.
+Sensors and faults
+    :class:`SensorConfig`, :class:`LidarModel`, :class:`CompassModel`,
+    :class:`OdometerModel`, :class:`SensorSuite`, :func:`true_ranges`,
+    :func:`full_scan`, :data:`BEAM_ANGLES`; :class:`Fault`, :class:`FaultSet`,
+    :func:`parse_fault`.
+Closed loop
+    :func:`run` -> :class:`Outcome` (``kind`` in :data:`OUTCOME_KINDS`,
+    ``metrics`` a :class:`FinalMetrics`, ``to_json()``),
+    :func:`paper_acceptance`, :class:`ScriptedController`,
+    :func:`load_commands`.
+Collision
+    :class:`CollisionChecker`, :func:`swept_polygon` and the batch helpers in
+    :mod:`sim.collision`.
+Plots
+    :func:`sim.plot.plot_trajectory`, :func:`sim.plot.plot_sensors` (imported
+    lazily: matplotlib is only loaded when you call them).
+Errors
+    :class:`SimError`, :class:`ScenarioError`, :class:`FaultSpecError`.
+"""
+
+from __future__ import annotations
+
+from .collision import CollisionChecker, Contact, swept_polygon
+from .errors import FaultSpecError, ScenarioError, SimError
+from .faults import Fault, FaultInjector, FaultSet, parse_fault
+from .loop import OUTCOME_KINDS, AcceptanceResult, Collision, Outcome, run
+from .manual import CommandRow, ScriptedController, load_commands
+from .metrics import FinalMetrics, final_metrics, paper_acceptance
+from .protocol import BEAMS, NO_RETURN, READING_KEYS, Command, Controller
+from .scenario import load_scenario, scenario_from_text
+from .sensors import (
+    BEAM_ANGLES,
+    CompassModel,
+    LidarModel,
+    OdometerModel,
+    Scan,
+    SensorConfig,
+    SensorSuite,
+    full_scan,
+    true_ranges,
+)
+from .trace import Trace
+from .vehicle import (
+    Pose,
+    VehicleParams,
+    limit_command,
+    step_arc,
+    step_arc_np,
+    step_euler,
+    step_euler_np,
+    wrap_angle,
+)
+from .world import FRONT_CAR, KERB, REAR_CAR, Obstacle, PaperLayout, World
+
+__all__ = [
+    "BEAMS",
+    "BEAM_ANGLES",
+    "FRONT_CAR",
+    "KERB",
+    "NO_RETURN",
+    "OUTCOME_KINDS",
+    "READING_KEYS",
+    "REAR_CAR",
+    "AcceptanceResult",
+    "Collision",
+    "CollisionChecker",
+    "Command",
+    "CommandRow",
+    "CompassModel",
+    "Contact",
+    "Controller",
+    "Fault",
+    "FaultInjector",
+    "FaultSet",
+    "FaultSpecError",
+    "FinalMetrics",
+    "LidarModel",
+    "Obstacle",
+    "OdometerModel",
+    "Outcome",
+    "PaperLayout",
+    "Pose",
+    "Scan",
+    "ScenarioError",
+    "ScriptedController",
+    "SensorConfig",
+    "SensorSuite",
+    "SimError",
+    "Trace",
+    "VehicleParams",
+    "World",
+    "final_metrics",
+    "full_scan",
+    "limit_command",
+    "load_commands",
+    "load_scenario",
+    "paper_acceptance",
+    "parse_fault",
+    "run",
+    "scenario_from_text",
+    "step_arc",
+    "step_arc_np",
+    "step_euler",
+    "step_euler_np",
+    "swept_polygon",
+    "true_ranges",
+    "wrap_angle",
+]

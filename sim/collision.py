@@ -18,9 +18,15 @@ So the region swept during the step is contained in ``hull(F0 u F1)``
 enlarged by ``c_max / 2 * tan(|dphi| / 4)`` (a mitred buffer of a convex
 polygon contains the round one). An obstacle that does not meet this
 polygon was not touched during the step, whatever its thickness: no
-tunnelling. The check is conservative by at most the sagitta, which is
-~1e-3 mm at the paper's speeds with ``dt = 0.02 s``. Steps turning more than
-``max_turn`` are split into sub-steps.
+tunnelling. Steps turning more than ``max_turn`` are split into sub-steps.
+
+The hull is conservative: every point of it lies within ``c_max`` of ``F0``
+(a convex combination of ``q0`` and ``q1``), so it over-reports by at most
+``c_max + sagitta`` (~1-2 mm per step at the paper's speeds). The exact
+check, :meth:`CollisionChecker.check_step`, therefore re-checks a coarse hit
+on sub-steps in which no body point travels more than ``tol`` (0.05 mm) and
+bisects the first hitting sub-step for the contact time: a collision is
+reported iff the body comes within ``tol`` of an obstacle.
 
 Touching counts as a collision (shapely ``intersects``): a clearance of
 exactly 0 is a contact.
@@ -162,7 +168,11 @@ class CollisionChecker:
         return d
 
     def hits(self, pose0: Pose, pose1: Pose, clear0: FloatArray | None = None) -> list[int]:
-        """Indices of obstacles met while moving from ``pose0`` to ``pose1``.
+        """Indices of obstacles the coarse swept hull meets from ``pose0`` to ``pose1``.
+
+        Conservative: never misses a contact, but may report an obstacle
+        passed at a clearance below the step's largest corner displacement
+        (about 1-2 mm at the paper's speeds); :meth:`check_step` refines.
 
         Parameters
         ----------
@@ -189,43 +199,84 @@ class CollisionChecker:
         hit = shapely.intersects(swept, self.polygons[cand])
         return [int(i) for i in cand[np.asarray(hit, dtype=bool)]]
 
-    def first_contact(
+    def check_step(
         self,
         pose_at: Callable[[float], Pose],
-        t0: float,
         dt: float,
-        candidates: list[int],
+        t0: float = 0.0,
+        clear0: FloatArray | None = None,
+        tol: float = 0.05,
+        max_substeps: int = 4000,
         iterations: int = 30,
-    ) -> Contact:
-        """Bisect the time of first contact inside one step.
+    ) -> Contact | None:
+        """Exact-to-``tol`` collision check of one step, with the first contact.
+
+        A coarse swept hull (:meth:`hits`) filters; on a coarse hit the step is
+        split into sub-steps in which no body point moves more than ``tol``
+        [mm], whose swept hulls are then conservative by at most ``tol``. The
+        first sub-step that meets an obstacle is bisected for the contact time.
 
         Parameters
         ----------
         pose_at : callable
             ``pose_at(tau)`` is the pose ``tau`` seconds after the start of the
-            step (``0 <= tau <= dt``).
-        t0 : float
-            Time at the start of the step [s].
+            step (``0 <= tau <= dt``), e.g. ``step_arc(start, v, steer, tau, vehicle)``.
         dt : float
             Step length [s].
-        candidates : list of int
-            Obstacles reported by :meth:`hits`.
+        t0 : float
+            Time at the start of the step [s] (for the reported contact time).
+        clear0 : ndarray, optional
+            Clearances at the start pose (enables the reach filter).
+        tol : float
+            Largest conservatism of the verdict [mm] (capped by ``max_substeps``).
+        max_substeps : int
+            Upper bound on the number of sub-steps.
         iterations : int
-            Bisection steps (time resolution ``dt / 2**iterations``).
+            Bisection steps inside the first hitting sub-step.
+
+        Returns
+        -------
+        Contact or None
+            ``None`` when the motion stays clear of every obstacle.
         """
         p0 = pose_at(0.0)
-        lo, hi = 0.0, dt
-        cand = np.asarray(candidates, dtype=np.intp)
+        p1 = pose_at(dt)
+        coarse = self.hits(p0, p1, clear0)
+        if not coarse:
+            return None
+        cand = np.asarray(coarse, dtype=np.intp)
+        polys = self.polygons[cand]
+        dphi = abs(p1.phi - p0.phi)
+        chord = math.hypot(p1.x - p0.x, p1.y - p0.y)
+        arc = chord * (1.0 if dphi < 1e-9 else (dphi / 2) / math.sin(min(dphi / 2, 3.0)))
+        r_max = math.hypot(max(self.vehicle.L - self.vehicle.b, self.vehicle.b),
+                           self.vehicle.W / 2)
+        travel = arc + r_max * dphi  # bound on any body point's path length
+        n = max(1, math.ceil(travel / tol), math.ceil(dphi / math.radians(10.0)))
+        n = min(n, max_substeps)
+        taus = np.linspace(0.0, dt, n + 1)
+        poses = [pose_at(float(tau)) for tau in taus]
+        xs = np.array([p.x for p in poses])
+        ys = np.array([p.y for p in poses])
+        ph = np.array([p.phi for p in poses])
+        hulls = swept_polygons_np(xs[:-1], ys[:-1], ph[:-1], xs[1:], ys[1:], ph[1:],
+                                  self.vehicle)
+        met_sub = np.asarray(shapely.intersects(hulls[:, None], polys[None, :]), dtype=bool)
+        rows = np.nonzero(met_sub.any(axis=1))[0]
+        if rows.size == 0:
+            return None
+        j = int(rows[0])
+        start = poses[j]
 
         def met(tau: float) -> NDArray[np.bool_]:
             return np.asarray(
-                shapely.intersects(swept_polygon(p0, pose_at(tau), self.vehicle),
-                                   self.polygons[cand]),
+                shapely.intersects(swept_polygon(start, pose_at(tau), self.vehicle), polys),
                 dtype=bool,
             )
 
-        if met(0.0).any():  # already touching at the start of the step
-            hi = 0.0
+        lo, hi = float(taus[j]), float(taus[j + 1])
+        if met(lo).any():  # touching at the start of the sub-step
+            hi = lo
         else:
             for _ in range(iterations):
                 mid = (lo + hi) / 2
@@ -235,11 +286,12 @@ class CollisionChecker:
                     lo = mid
         pose = pose_at(hi)
         flags = met(hi)
-        idx = int(cand[int(np.argmax(flags))]) if flags.any() else int(cand[0])
+        k = int(np.argmax(flags)) if flags.any() else int(np.argmax(met_sub[j]))
+        idx = int(cand[k])
         poly = self.polygons[idx]
         region = shapely.intersection(self.vehicle.footprint(pose), poly)
         if region.is_empty:
-            region = shapely.intersection(swept_polygon(p0, pose, self.vehicle), poly)
+            region = shapely.intersection(swept_polygon(start, pose, self.vehicle), poly)
         if region.is_empty:  # numerical corner case: nearest points
             region = shapely.shortest_line(self.vehicle.footprint(pose), poly)
         pt = region.representative_point()

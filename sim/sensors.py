@@ -111,13 +111,13 @@ class LidarModel:
 
     @property
     def n_beams(self) -> int:
-        """Beams per scan (667 for 240 deg / 0.36 deg)."""
-        return int(round(self.fov / self.angular_step)) + 1
+        """Beams per scan that fit in the field, ``floor(fov / step) + 1`` (667)."""
+        return int(math.floor(self.fov / self.angular_step + 1e-9)) + 1
 
     def scan_angles(self) -> FloatArray:
         """Beam angles [rad] in the scanner's own frame, symmetric about 0."""
         n = self.n_beams
-        return (np.arange(n) - (n - 1) / 2) * self.angular_step
+        return np.asarray((np.arange(n) - (n - 1) / 2) * self.angular_step, dtype=float)
 
     def sigma(self, mu: ArrayLike) -> FloatArray:
         """Standard deviation [mm] of a reading of true range ``mu`` [mm]."""

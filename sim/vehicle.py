@@ -69,7 +69,9 @@ class VehicleParams:
         if self.l > self.L - self.b:
             raise ValueError("VehicleParams.l must not exceed L - b (front axle inside the body)")
         if not (0 < self.theta_max < math.pi / 2):
-            raise ValueError(f"VehicleParams.theta_max must be in (0, pi/2), got {self.theta_max!r}")
+            raise ValueError(
+                f"VehicleParams.theta_max must be in (0, pi/2), got {self.theta_max!r}"
+            )
         if self.steer_rate_max is not None and not (self.steer_rate_max > 0):
             raise ValueError("VehicleParams.steer_rate_max must be > 0 or None")
 

@@ -1,0 +1,422 @@
+"""The closed loop: sensors -> controller -> actuators -> kinematics -> collision.
+
+One run (:func:`run`) advances the world in fixed simulator steps ``dt``. The
+controller runs at ``controller_rate_hz`` (default: every step); its command
+is held between its ticks. Per step, in order:
+
+1. if a controller tick is due at ``t``: read the sensors, call
+   ``controller.step(readings, t)``; an exception or a non-finite command
+   ends the run as ``controller_error``; ``controller.finished`` ends it as
+   ``parked``;
+2. if ``t >= t_max``: ``timeout``;
+3. apply the actuator limits, move for ``dt`` (exact arc by default);
+4. check the swept region of the step against every obstacle
+   (:mod:`sim.collision`, no tunnelling): a hit ends the run as
+   ``collision`` at the bisected contact time;
+5. update the sensors (laser scans at 10 Hz, odometer) and the clearances;
+6. if the rear-axle reference passed ``world.x_end``: ``refused``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from .collision import CollisionChecker
+from .faults import FaultInjector, FaultSet
+from .metrics import FinalMetrics, final_metrics
+from .protocol import READING_KEYS, Command, Controller
+from .sensors import SensorConfig, SensorSuite
+from .trace import Trace, TraceRecorder
+from .vehicle import Pose, VehicleParams, limit_command, step_arc, step_euler
+from .world import World
+
+OutcomeKind = Literal["parked", "collision", "refused", "timeout", "controller_error"]
+OUTCOME_KINDS: tuple[str, ...] = ("parked", "collision", "refused", "timeout", "controller_error")
+
+Acceptance = Callable[[FinalMetrics], Mapping[str, bool]]
+
+
+@dataclass(frozen=True)
+class Collision:
+    """Where, when and in which controller state the vehicle hit something.
+
+    Attributes
+    ----------
+    obstacle : str
+        Name of the obstacle.
+    point : tuple of float
+        A point of the contact region [mm].
+    t : float
+        Contact time [s].
+    pose : Pose
+        Pose at contact.
+    state : str
+        Controller state at contact.
+    last_transition : str or None
+        The most recent transition fired before the contact.
+    """
+
+    obstacle: str
+    point: tuple[float, float]
+    t: float
+    pose: Pose
+    state: str
+    last_transition: str | None
+
+
+@dataclass(frozen=True)
+class AcceptanceResult:
+    """Verdict of the acceptance criteria.
+
+    Attributes
+    ----------
+    passed : bool
+        ``outcome == "parked"`` and every criterion holds.
+    criteria : dict of str to bool
+        Individual criteria (empty when no acceptance function was given).
+    """
+
+    passed: bool
+    criteria: dict[str, bool] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """Result of one closed-loop run.
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`OUTCOME_KINDS`.
+    time_s : float
+        Simulated time at the end [s].
+    final_pose : Pose
+        Pose at the end (at the contact for a collision).
+    metrics : FinalMetrics
+        Final-pose metrics.
+    acceptance : AcceptanceResult
+    states : tuple of str
+        Distinct controller states in the order visited (repeats collapsed).
+    state : str
+        Controller state at the end.
+    last_transition : str or None
+        The most recent transition fired.
+    collision : Collision or None
+        Set for ``collision``.
+    error : str or None
+        Set for ``controller_error``: exception type and message.
+    seed : int or None
+        The seed of the run.
+    trace : Trace or None
+        Per-step trace (``record=True``).
+    """
+
+    kind: str
+    time_s: float
+    final_pose: Pose
+    metrics: FinalMetrics
+    acceptance: AcceptanceResult
+    states: tuple[str, ...]
+    state: str
+    last_transition: str | None
+    collision: Collision | None = None
+    error: str | None = None
+    seed: int | None = None
+    trace: Trace | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-ready dict (NaN and infinities become ``None``).
+
+        Keys: ``outcome, time_s, seed, state, last_transition, states,
+        collision, error, final, final_pose, min_clearance_mm,
+        maneuver_time_s, acceptance``.
+        """
+        m = self.metrics
+        col = None
+        if self.collision is not None:
+            c = self.collision
+            col = {
+                "obstacle": c.obstacle,
+                "point_mm": [_num(c.point[0]), _num(c.point[1])],
+                "time_s": _num(c.t),
+                "state": c.state,
+                "last_transition": c.last_transition,
+            }
+        return {
+            "outcome": self.kind,
+            "time_s": _num(self.time_s),
+            "seed": self.seed,
+            "state": self.state,
+            "last_transition": self.last_transition,
+            "states": list(self.states),
+            "collision": col,
+            "error": self.error,
+            "final": {
+                "heading_deg": _num(math.degrees(m.heading_error)),
+                "lateral_mm": _num(m.lateral_offset),
+                "gap_front_mm": _num(m.gap_front),
+                "gap_rear_mm": _num(m.gap_rear),
+                "centring_mm": _num(m.centring_error),
+            },
+            "final_pose": {
+                "x_mm": _num(self.final_pose.x),
+                "y_mm": _num(self.final_pose.y),
+                "heading_deg": _num(math.degrees(self.final_pose.phi)),
+            },
+            "min_clearance_mm": {k: _num(v) for k, v in m.min_clearance.items()},
+            "maneuver_time_s": _num(m.maneuver_time_s),
+            "acceptance": {
+                "passed": self.acceptance.passed,
+                "criteria": dict(self.acceptance.criteria),
+            },
+        }
+
+
+def _num(v: float) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+_CTRL_FAILED = object()
+
+
+def run(
+    controller: Controller,
+    world: World,
+    *,
+    vehicle: VehicleParams | None = None,
+    dt: float = 0.02,
+    t_max: float = 120.0,
+    noise: bool = True,
+    seed: int | None = 0,
+    faults: FaultSet | str | Iterable[str] | None = None,
+    controller_rate_hz: float | None = None,
+    acceptance: Acceptance | None = None,
+    record: bool = True,
+    sensors: SensorConfig | None = None,
+    integrator: Literal["arc", "euler"] = "arc",
+) -> Outcome:
+    """Drive ``controller`` in ``world`` until it finishes, fails or time runs out.
+
+    Parameters
+    ----------
+    controller : Controller
+        Anything implementing :class:`sim.protocol.Controller`; it is
+        ``reset()`` first.
+    world : World
+        Obstacles, start pose, end of road.
+    vehicle : VehicleParams, optional
+        Moving vehicle; default ``world.vehicle``.
+    dt : float
+        Simulator step [s].
+    t_max : float
+        Time limit [s] (``timeout`` beyond).
+    noise : bool
+        Sensor noise on (Gaussian laser and compass noise, odometer slip).
+        Quantisation and the 10 Hz scan hold apply either way.
+    seed : int or None
+        Seed of the single ``numpy.random.Generator`` behind all randomness
+        (noise and fault spikes).
+    faults : FaultSet, str or iterable of str, optional
+        Faults to inject (see :mod:`sim.faults` for the spec syntax).
+    controller_rate_hz : float, optional
+        Controller tick rate [Hz]; default every simulator step. At most one
+        tick per step.
+    acceptance : callable, optional
+        ``FinalMetrics -> {criterion: bool}``; see
+        :func:`sim.metrics.paper_acceptance`.
+    record : bool
+        Keep the per-step :class:`Trace`.
+    sensors : SensorConfig, optional
+        Sensor models; default datasheet values.
+    integrator : {"arc", "euler"}
+        Exact arc (default) or the paper's Euler step (Eq. 4).
+
+    Returns
+    -------
+    Outcome
+
+    Raises
+    ------
+    ValueError
+        For bad run parameters (``dt``, ``t_max``, rates, fault specs).
+    """
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+    if not (t_max >= 0 and math.isfinite(t_max)):
+        raise ValueError(f"t_max must be finite and >= 0, got {t_max!r}")
+    if controller_rate_hz is not None and not (controller_rate_hz > 0):
+        raise ValueError(f"controller_rate_hz must be > 0, got {controller_rate_hz!r}")
+    if integrator not in ("arc", "euler"):
+        raise ValueError(f"integrator must be 'arc' or 'euler', got {integrator!r}")
+    veh = vehicle if vehicle is not None else world.vehicle
+    cfg = sensors if sensors is not None else SensorConfig()
+    fault_set = faults if isinstance(faults, FaultSet) else FaultSet.parse(faults)
+    rng = np.random.default_rng(seed)
+    injector = (
+        FaultInjector(fault_set, rng, cfg.lidar.range_min, cfg.lidar.range_max)
+        if fault_set
+        else None
+    )
+    suite = SensorSuite(world, veh, cfg, rng if noise else None, injector)
+    checker = CollisionChecker(world, veh)
+    step_fn = step_arc if integrator == "arc" else step_euler
+    period = dt if controller_rate_hz is None else 1.0 / controller_rate_hz
+    n_steps = int(math.floor(t_max / dt + 1e-9))
+    recorder = TraceRecorder(cfg.beams) if record else None
+
+    pose = world.start
+    kind: str | None = None
+    error: str | None = None
+    collision: Collision | None = None
+    states: list[str] = []
+    state = "?"
+    last_fired: str | None = None
+    first_change_t = math.nan
+
+    def note_state(s: str, t: float) -> None:
+        nonlocal first_change_t
+        if not states or states[-1] != s:
+            if states and math.isnan(first_change_t):
+                first_change_t = t
+            states.append(s)
+
+    try:
+        controller.reset()
+        state = str(controller.state)
+        note_state(state, 0.0)
+    except Exception as exc:  # noqa: BLE001 - any controller failure is an outcome
+        kind, error = "controller_error", f"reset: {type(exc).__name__}: {exc}"
+
+    suite.update(pose, 0.0, 0.0)
+    clear = checker.observe(pose)
+    if kind is None:
+        start_hits = [i for i, c in enumerate(clear) if c <= 0.0]
+        if start_hits:
+            i = start_hits[0]
+            kind = "collision"
+            collision = Collision(
+                checker.names[i], _contact_point(checker, pose, i), 0.0, pose, state, None
+            )
+
+    cmd_speed = cmd_steer = 0.0
+    steer_prev = 0.0  # wheels straight at the start
+    readings_row: tuple[float, ...] = tuple(math.nan for _ in READING_KEYS)
+    tick_index = 0
+    next_tick = 0.0
+    k = 0
+    t = 0.0
+    while kind is None:
+        t = k * dt
+        tick = False
+        transition: str | None = None
+        if t >= next_tick - 1e-9:
+            tick = True
+            tick_index += 1
+            next_tick = tick_index * period
+            readings = suite.read(t)
+            readings_row = tuple(readings.get(key, math.nan) for key in READING_KEYS)
+            try:
+                command: Command = controller.step(readings, t)
+                cmd_speed = float(command.speed)
+                cmd_steer = float(command.steer)
+                state = str(controller.state)
+                lt = controller.last_transition
+                transition = None if lt is None else str(lt)
+                finished = bool(controller.finished)
+            except Exception as exc:  # noqa: BLE001 - any controller failure is an outcome
+                kind, error = "controller_error", f"{type(exc).__name__}: {exc}"
+                break
+            if transition is not None:
+                last_fired = transition
+            note_state(state, t)
+            if not (math.isfinite(cmd_speed) and math.isfinite(cmd_steer)):
+                kind = "controller_error"
+                error = f"non-finite command (speed={cmd_speed!r}, steer={cmd_steer!r})"
+                break
+            if finished:
+                kind = "parked"
+                if recorder is not None:
+                    recorder.add((t, pose.x, pose.y, pose.phi, cmd_speed, cmd_steer, 0.0, 0.0),
+                                 readings_row, tuple(suite.true), tick, state, transition)
+                break
+        if k >= n_steps:
+            kind = "timeout"
+            break
+        u = limit_command(cmd_speed, cmd_steer, veh, dt, steer_prev)
+        if recorder is not None:
+            recorder.add((t, pose.x, pose.y, pose.phi, cmd_speed, cmd_steer, u.speed, u.steer),
+                         readings_row, tuple(suite.true), tick, state, transition)
+        new_pose = step_fn(pose, u.speed, u.steer, dt, veh)
+        contact = checker.check_step(
+            _pose_along(step_fn, pose, u.speed, u.steer, veh), dt, t, clear
+        )
+        if contact is not None:
+            pose = contact.pose
+            t = contact.t
+            checker.observe(pose)
+            kind = "collision"
+            collision = Collision(
+                contact.obstacle, contact.point, contact.t, contact.pose, state, last_fired
+            )
+            break
+        pose = new_pose
+        steer_prev = u.steer
+        k += 1
+        t = k * dt
+        suite.update(pose, t, u.speed * dt)
+        clear = checker.observe(pose)
+        if pose.x > world.x_end:
+            kind = "refused"
+            break
+
+    min_clear = {n: float(c) for n, c in zip(checker.names, checker.min_clearance, strict=True)}
+    maneuver = t - first_change_t if math.isfinite(first_change_t) else math.nan
+    metrics = final_metrics(
+        kind, pose, world, veh, time_s=t, maneuver_time_s=maneuver, min_clearance=min_clear
+    )
+    if acceptance is not None:
+        criteria = {str(k_): bool(v) for k_, v in acceptance(metrics).items()}
+        verdict = AcceptanceResult(kind == "parked" and all(criteria.values()), criteria)
+    else:
+        verdict = AcceptanceResult(kind == "parked", {})
+    return Outcome(
+        kind=kind,
+        time_s=t,
+        final_pose=pose,
+        metrics=metrics,
+        acceptance=verdict,
+        states=tuple(states),
+        state=state,
+        last_transition=last_fired,
+        collision=collision,
+        error=error,
+        seed=seed,
+        trace=recorder.freeze() if recorder is not None else None,
+    )
+
+
+def _pose_along(
+    step_fn: Callable[[Pose, float, float, float, VehicleParams], Pose],
+    start: Pose,
+    speed: float,
+    steer: float,
+    veh: VehicleParams,
+) -> Callable[[float], Pose]:
+    """``tau -> pose`` along the motion of one step from ``start``."""
+
+    def at(tau: float) -> Pose:
+        return step_fn(start, speed, steer, tau, veh)
+
+    return at
+
+
+def _contact_point(checker: CollisionChecker, pose: Pose, i: int) -> tuple[float, float]:
+    region = checker.vehicle.footprint(pose).intersection(checker.polygons[i])
+    pt = region.representative_point()
+    return (float(pt.x), float(pt.y))
