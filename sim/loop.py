@@ -29,7 +29,7 @@ import numpy as np
 from .collision import CollisionChecker
 from .faults import FaultInjector, FaultSet
 from .metrics import FinalMetrics, final_metrics
-from .protocol import READING_KEYS, Command, Controller
+from .protocol import READING_KEYS, Controller
 from .sensors import SensorConfig, SensorSuite
 from .trace import Trace, TraceRecorder
 from .vehicle import Pose, VehicleParams, limit_command, step_arc, step_euler
@@ -322,7 +322,7 @@ def run(
             readings = suite.read(t)
             readings_row = tuple(readings.get(key, math.nan) for key in READING_KEYS)
             try:
-                command: Command = controller.step(readings, t)
+                command = controller.step(readings, t)
                 cmd_speed = float(command.speed)
                 cmd_steer = float(command.steer)
                 state = str(controller.state)

@@ -46,6 +46,16 @@ class Command:
     steer: float
 
 
+class CommandLike(Protocol):
+    """Anything with a speed [mm/s] and a steering angle [rad] (e.g. :class:`Command`)."""
+
+    @property
+    def speed(self) -> float: ...
+
+    @property
+    def steer(self) -> float: ...
+
+
 @runtime_checkable
 class Controller(Protocol):
     """What the closed loop needs of a controller."""
@@ -69,6 +79,6 @@ class Controller(Protocol):
         """Return to the initial state and initial register values."""
         ...
 
-    def step(self, readings: Mapping[str, float], t: float) -> Command:
+    def step(self, readings: Mapping[str, float], t: float) -> CommandLike:
         """Advance one tick at simulated time ``t`` [s] and return the command."""
         ...

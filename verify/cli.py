@@ -19,6 +19,7 @@ import importlib
 import json
 import sys
 from collections.abc import Sequence
+from typing import TextIO
 
 from rules.errors import RuleError, RuleErrors
 
@@ -41,11 +42,11 @@ class UsageError(Exception):
     """A bad command-line value; reported like a rule error with exit code 2."""
 
 
-def report_errors(errors: Sequence[RuleError], stream: object = None) -> None:
+def report_errors(errors: Sequence[RuleError], stream: TextIO | None = None) -> None:
     """Print ``FILE:LINE:COL: error: message`` lines to stderr, one per problem."""
     out = stream if stream is not None else sys.stderr
     for e in errors:
-        print(str(e), file=out)  # type: ignore[call-overload]
+        print(str(e), file=out)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -12,8 +12,10 @@ from rules.schema import table_schema
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser("validate", help="load and validate rule tables (fast; for editors and hooks)")
-    p.add_argument("rules", nargs="+", metavar="RULES", help="rule file paths or bundled table names")
+    p = sub.add_parser("validate",
+                       help="load and validate rule tables (fast; for editors and hooks)")
+    p.add_argument("rules", nargs="+", metavar="RULES",
+                   help="rule file paths or bundled table names")
     p.add_argument("--quiet", "-q", action="store_true", help="print nothing for valid tables")
     p.set_defaults(func=cmd_validate)
 
@@ -50,7 +52,8 @@ def cmd_schema(args: argparse.Namespace) -> int:
 def cmd_tables(args: argparse.Namespace) -> int:
     for name, path in bundled_tables().items():
         table = load(name)
-        print(f"{name:20s} {len(table.states)} states, {len(table.transitions)} transitions  {path}")
+        counts = f"{len(table.states)} states, {len(table.transitions)} transitions"
+        print(f"{name:20s} {counts}  {path}")
     return 0
 
 

@@ -63,7 +63,7 @@ def _check_numbers(args: argparse.Namespace) -> None:
         raise UsageError("--dt and --t-max must be positive")
     if args.scenario is None and (args.d is None or args.p is None):
         raise UsageError("give --d and --p (the paper layout) or --scenario FILE")
-    if args.scenario is None and (args.d < -100 or args.p <= 0):  # type: ignore[operator]
+    if args.scenario is None and (args.d < -100 or args.p <= 0):
         raise UsageError("--p must be positive and --d above -100 mm")
 
 
@@ -114,7 +114,7 @@ def _run(args: argparse.Namespace, controller: Any, table: Any) -> int:
     if sc is not None and table is not None:
         data["replay"] = sc.replay_command(args.rules)
     if args.plot or args.sensors_plot:
-        from sim import plot
+        from sim import plot  # type: ignore[attr-defined]
 
         if args.plot:
             plot.plot_trajectory(outcome, world, args.plot)
@@ -171,7 +171,8 @@ def format_outcome(data: dict[str, Any], outcome: Any) -> str:
     f = data["final"]
     lines.append(f"final:   heading {_fmt(f['heading_deg'], ' deg')}, lateral "
                  f"{_fmt(f['lateral_mm'], ' mm')}, front gap {_fmt(f['gap_front_mm'], ' mm')}, "
-                 f"rear gap {_fmt(f['gap_rear_mm'], ' mm')}, centring {_fmt(f['centring_mm'], ' mm')}")
+                 f"rear gap {_fmt(f['gap_rear_mm'], ' mm')}, "
+                 f"centring {_fmt(f['centring_mm'], ' mm')}")
     clear = data.get("min_clearance_mm") or {}
     if clear:
         lines.append("clearance: " + ", ".join(f"{k} {_fmt(v, ' mm')}" for k, v in clear.items()))

@@ -19,13 +19,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Any
 
 from rules.errors import Loc
 
 
-class Verdict(str, Enum):
+class Verdict(StrEnum):
     PROVED = "proved"
     VIOLATED = "violated"
     UNKNOWN = "unknown"
