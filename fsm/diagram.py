@@ -43,7 +43,8 @@ def to_dot(table: Table) -> str:
     for s in table.states:
         shape = ", peripheries=2" if s.final else ""
         label = f"{s.name}\\nspeed = {s.outputs['speed']}\\nsteer = {s.outputs['steer']}"
-        lines.append(f'  "{s.name}" [label="{_dot_escape(label).replace(chr(92) * 2 + "n", chr(92) + "n")}"{shape}];')
+        text = _dot_escape(label).replace("\\\\n", "\\n")
+        lines.append(f'  "{s.name}" [label="{text}"{shape}];')
     for tr in table.transitions:
         prio = table.outgoing(tr.source).index(tr)
         label = _dot_escape(_label(tr.id, str(tr.guard), prio))

@@ -99,6 +99,7 @@ class TableController:
 
     def __post_init__(self) -> None:
         t = self.table
+        self._fired: str | None = None
         self._constants = dict(t.constants)
         self._input_names = tuple(i.name for i in t.inputs)
         self._domains = {i.name: (i.lo, i.hi) for i in t.inputs}
@@ -150,7 +151,9 @@ class TableController:
 
     def _action(self, c: _Compiled) -> Callable[[], None]:
         def action() -> None:
-            env = self._env
+            # all or nothing: a failing assignment leaves every register unchanged
+            env = dict(self._env)
+            new: dict[str, float] = {}
             for reg, fn in c.assigns:
                 try:
                     value = float(fn(env))
@@ -161,7 +164,9 @@ class TableController:
                     raise ControllerError(f"{reg} would become {value}", c.transition.source,
                                           f"transition {c.transition.id} set {reg}")
                 env[reg] = value
-                self._registers[reg] = value
+                new[reg] = value
+            self._env.update(new)
+            self._registers.update(new)
             self._fired = c.transition.id
 
         return action
@@ -190,6 +195,7 @@ class TableController:
         self._missing: set[str] = set()
         self._env: dict[str, Any] = {}
         self._last: str | None = None
+        self._fired = None
         self._tick = 0
         self.trace = []
 
@@ -228,6 +234,9 @@ class TableController:
                 out[name] = float(fn(env))
             except EvalError as exc:
                 raise ControllerError(str(exc), state, f"state {state} {name}") from None
+            if not math.isfinite(out[name]):
+                raise ControllerError(f"{name} would be {out[name]}", state,
+                                      f"state {state} {name}")
         self._last = self._fired
         result = StepResult(self._tick, t, source, state, self._fired, out["speed"],
                             out["steer"], dict(self._registers), inputs)

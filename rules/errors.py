@@ -91,12 +91,20 @@ class RuleErrors(Exception):
 def did_you_mean(word: str, candidates: Iterable[str]) -> str:
     """A ``" (did you mean 'x'?)"`` suffix, or ``""`` when nothing is close.
 
+    Case is ignored when comparing (``r_MIN`` -> ``R_min``), and the word itself
+    is never suggested.
+
     >>> did_you_mean("SF4", ["SF1", "SR1", "heading"])
     " (did you mean 'SF1'?)"
+    >>> did_you_mean("parked", ["SEARCH", "PARKED"])
+    " (did you mean 'PARKED'?)"
     """
-    close = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
-    if not close:
-        lowered = {c.lower(): c for c in candidates}
-        if word.lower() in lowered:
-            close = [lowered[word.lower()]]
-    return f" (did you mean '{close[0]}'?)" if close else ""
+    lowered: dict[str, str] = {}
+    for c in candidates:
+        if c != word:
+            lowered.setdefault(c.lower(), c)
+    key = word.lower()
+    if key in lowered:
+        return f" (did you mean '{lowered[key]}'?)"
+    close = difflib.get_close_matches(key, list(lowered), n=1, cutoff=0.6)
+    return f" (did you mean '{lowered[close[0]]}'?)" if close else ""

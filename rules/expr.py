@@ -26,7 +26,7 @@ from __future__ import annotations
 import ast
 import math
 import re
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Literal
 
@@ -239,18 +239,20 @@ class Symbol:
     kind: Kind
 
 
-def _prescan(text: str, loc: Loc) -> None:
+def _prescan(text: str, locate: Callable[[int], Loc], path: str = "") -> None:
+    loc = locate(0)
     if len(text) > MAX_LENGTH:
         raise ExprError(
             f"expression too long ({len(text)} characters; limit {MAX_LENGTH}); "
             "split it with a derived quantity",
             loc,
+            path,
         )
     if not text.strip():
-        raise ExprError("empty expression", loc)
+        raise ExprError("empty expression", loc, path)
     for i, ch in enumerate(text):
         if ord(ch) > 126 or (ord(ch) < 32 and ch not in "\t\n"):
-            raise ExprError(f"character {ch!r} is not allowed in expressions", loc.shifted(i))
+            raise ExprError(f"character {ch!r} is not allowed in expressions", locate(i), path)
     depth = 0
     for i, ch in enumerate(text):
         if ch in "([{":
@@ -258,13 +260,14 @@ def _prescan(text: str, loc: Loc) -> None:
             if depth > MAX_PAREN_DEPTH:
                 raise ExprError(
                     f"expression nested too deeply (more than {MAX_PAREN_DEPTH} brackets)",
-                    loc.shifted(i),
+                    locate(i),
+                    path,
                 )
         elif ch in ")]}":
             depth -= 1
     if "__" in text:
         i = text.index("__")
-        raise ExprError("names with '__' (dunder) are not allowed", loc.shifted(i))
+        raise ExprError("names with '__' (dunder) are not allowed", locate(i), path)
 
 
 def parse_expr(
@@ -274,6 +277,8 @@ def parse_expr(
     *,
     expect: Type | None = None,
     path: str = "",
+    locate: Callable[[int], Loc] | None = None,
+    hints: Mapping[str, str] | None = None,
 ) -> Expr:
     """Parse, resolve and type-check one expression.
 
@@ -289,6 +294,13 @@ def parse_expr(
         Required type of the whole expression.
     path : str
         Dotted path of the element, for messages.
+    locate : callable, optional
+        Maps a character offset of ``text`` to its location in the file (for
+        expressions written over several lines or quoted); default: ``loc``
+        shifted by the offset.
+    hints : mapping of str to str, optional
+        Messages for names that exist but may not be read here (e.g. a constant
+        defined later in the file, an input read by a constant).
 
     Examples
     --------
@@ -304,20 +316,33 @@ def parse_expr(
         if not math.isfinite(value):
             raise ExprError("number is not finite", loc, path)
         return Num(loc, value)
-    _prescan(text, loc)
+    at: Callable[[int], Loc] = locate if locate is not None else loc.shifted
+    _prescan(text, at, path)
     src = _DEG.sub(lambda m: m.group(1)[:-1] + "*deg", text)
     try:
         tree = ast.parse(src.strip().replace("\n", " "), mode="eval")
     except SyntaxError as exc:
-        offset = (exc.offset or 1) - 1 + (len(src) - len(src.lstrip()))
+        body = src.strip()
         msg = exc.msg
+        col = exc.offset or 0
+        if col < 1 or col > len(body):  # the parser ran off the end
+            col = len(body)
+            if msg == "invalid syntax":
+                msg = "the expression ends too early"
+        offset = col - 1 + (len(src) - len(src.lstrip()))
         if "deg" in text and "invalid decimal literal" in msg:
             msg += " (write '30 deg' with a space, or '30*deg')"
-        raise ExprError(f"syntax error: {msg}", loc.shifted(offset), path) from None
+        raise ExprError(f"syntax error: {msg}", at(offset), path) from None
     except (ValueError, MemoryError, RecursionError) as exc:
         raise ExprError(f"cannot parse expression: {exc}", loc, path) from None
     lead = len(src) - len(src.lstrip())
-    builder = _Builder(loc, scope, path, lead)
+    builder = _Builder(at, scope, path, lead, hints or {})
+    # constructs that are never allowed are named first, wherever they are
+    # (a lambda or a comprehension is reported as such, not as a bad call)
+    for sub in ast.walk(tree.body):
+        hint = _FORBIDDEN_HINTS.get(type(sub))
+        if hint is not None:
+            raise builder.fail(hint, sub)
     expr = builder.build(tree.body)
     if builder.count > MAX_NODES:
         raise ExprError(f"expression has more than {MAX_NODES} nodes", loc, path)
@@ -333,15 +358,17 @@ def _type_msg(expected: Type, got: Type) -> str:
 
 
 class _Builder:
-    def __init__(self, loc: Loc, scope: Mapping[str, Symbol], path: str, lead: int) -> None:
-        self.base = loc
+    def __init__(self, locate: Callable[[int], Loc], scope: Mapping[str, Symbol], path: str,
+                 lead: int, hints: Mapping[str, str]) -> None:
+        self.locate = locate
+        self.hints = hints
         self.scope = scope
         self.path = path
         self.lead = lead
         self.count = 0
 
     def loc(self, node: ast.AST) -> Loc:
-        return self.base.shifted(getattr(node, "col_offset", 0) + self.lead)
+        return self.locate(getattr(node, "col_offset", 0) + self.lead)
 
     def fail(self, msg: str, node: ast.AST) -> ExprError:
         return ExprError(msg, self.loc(node), self.path)
@@ -416,7 +443,7 @@ class _Builder:
                 return Binary(loc, "**", left, right)
             return Binary(loc, op, left, self.num(node.right, d))  # type: ignore[arg-type]
         if isinstance(node, ast.BoolOp):
-            bop = "and" if isinstance(node.op, ast.And) else "or"
+            bop: Literal["and", "or"] = "and" if isinstance(node.op, ast.And) else "or"
             return BoolOp(loc, bop, tuple(self.cond(v, d) for v in node.values))
         if isinstance(node, ast.Compare):
             parts: list[Expr] = []
@@ -453,6 +480,8 @@ class _Builder:
             return Name(self.loc(node), ident, "const")
         sym = self.scope.get(ident)
         if sym is None:
+            if ident in self.hints:
+                raise self.fail(self.hints[ident], node)
             if ident in FUNCTIONS:
                 raise self.fail(f"'{ident}' is a function; call it as {ident}(...)", node)
             if ident.lower() in ("nan", "inf", "infinity"):

@@ -37,7 +37,6 @@ from .expr import CONSTANTS, FUNCTIONS, BoolLit, Expr, Kind, Num, Symbol, Type, 
 from .model import (
     METRICS,
     OUTPUTS,
-    VEHICLE_KEYS,
     Assignment,
     Constant,
     Criterion,
@@ -51,7 +50,7 @@ from .model import (
     Transition,
 )
 from .schema import check_schema
-from .yamlnode import MapNode, Node, ScalarNode, SeqNode, parse_yaml
+from .yamlnode import MapNode, Node, ScalarNode, SeqNode, node_at, parse_yaml
 
 MAX_FILE_BYTES = 1 << 20  # 1 MiB: far beyond any real table, small enough to read at once
 
@@ -104,7 +103,8 @@ def read_source(source: str | os.PathLike[str]) -> tuple[str, str]:
         raise FileError(f"file too large (limit {MAX_FILE_BYTES} bytes)", loc)
     if b"\x00" in data:
         line = data[: data.index(b"\x00")].count(b"\n") + 1
-        raise FileError("binary file (contains NUL bytes), not a YAML rule table", Loc(name, line, 1))
+        raise FileError("binary file (contains NUL bytes), not a YAML rule table",
+                        Loc(name, line, 1))
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -170,9 +170,14 @@ def collect_errors(source: str | os.PathLike[str]) -> list[RuleError]:
 
 
 def _expr_loc(node: Node) -> Loc:
-    if isinstance(node, ScalarNode) and node.style in ("'", '"'):
-        return node.loc.shifted(1)
+    """Where the text of an expression starts (inside quotes, below a block header)."""
+    if isinstance(node, ScalarNode):
+        return node.loc_at(0)
     return node.loc
+
+
+_DECLARING = (("vehicle", "constant"), ("params", "constant"), ("derived", "constant"),
+              ("inputs", "input"), ("registers", "register"))
 
 
 class _Builder:
@@ -185,11 +190,50 @@ class _Builder:
         self.constants: dict[str, float] = dict(CONSTANTS)
         self.symbols: dict[str, Symbol] = {}
         self.defined_at: dict[str, Loc] = {}
+        # every name the file declares anywhere (first declaration), for the
+        # messages about names that exist but cannot be read where they are used
+        self.declared: dict[str, tuple[str, Loc]] = {}
+        for section, kind in _DECLARING:
+            node = root.get(section)
+            if isinstance(node, MapNode):
+                for key, _ in node.items:
+                    self.declared.setdefault(str(key.value), (kind, key.loc))
+
+    def hints(self, context: str, scope: Mapping[str, Symbol]) -> dict[str, str]:
+        """Messages for names that are declared but not readable in ``context``.
+
+        ``context`` is ``"constant"`` (vehicle, params, derived, ranges, initial
+        values), ``"run"`` (state outputs, guards, assignments), ``"invariant"``
+        or ``"acceptance"``.
+        """
+        out: dict[str, str] = {}
+        for name, (kind, loc) in self.declared.items():
+            if name in scope:
+                continue
+            if kind == "constant" and context == "constant":
+                out[name] = (
+                    f"'{name}' is defined later, at line {loc.line}; vehicle constants, params "
+                    "and derived values are evaluated in order and may only use names defined "
+                    "above them")
+            elif context in ("constant", "acceptance") and kind in ("input", "register"):
+                what = "constants, ranges and initial values" if context == "constant" else (
+                    "acceptance criteria")
+                out[name] = (f"'{name}' is {_kind_text(kind)} (line {loc.line}); {what} "
+                             f"cannot read {kind}s")
+        if context != "invariant":
+            for o in OUTPUTS:
+                out.setdefault(o, f"'{o}' is an output; only invariants can read outputs")
+        if context != "acceptance":
+            for m in METRICS:
+                out.setdefault(m, f"'{m}' is a final-pose metric; only acceptance criteria "
+                                  "can read it")
+        return out
 
     def section(self, key: str) -> Node | None:
         return self.root.get(key)
 
-    def expr(self, node: Node, scope: Mapping[str, Symbol], path: str, expect: Type) -> Expr:
+    def expr(self, node: Node, scope: Mapping[str, Symbol], path: str, expect: Type,
+             context: str = "run") -> Expr:
         assert isinstance(node, ScalarNode)
         loc = _expr_loc(node)
         text = node.value
@@ -198,7 +242,8 @@ class _Builder:
                 "expected a number here, got a condition (true/false)", loc, path))
             return Num(loc, 0.0)
         try:
-            return parse_expr(text, loc, scope, expect=expect, path=path)  # type: ignore[arg-type]
+            return parse_expr(text, loc, scope, expect=expect, path=path,  # type: ignore[arg-type]
+                              locate=node.loc_at, hints=self.hints(context, scope))
         except RuleError as exc:
             self.errors.append(exc)
             return Num(loc, 0.0) if expect == "num" else BoolLit(loc, False)
@@ -209,7 +254,7 @@ class _Builder:
 
     def constant(self, node: Node, path: str) -> tuple[Expr, float]:
         """A constant expression and its value."""
-        e = self.expr(node, self.symbols_of("param", "const"), path, "num")
+        e = self.expr(node, self.symbols_of("param", "const"), path, "num", "constant")
         try:
             v = float(compile_scalar(e)(self.constants))
         except (EvalError, OverflowError) as exc:
@@ -399,7 +444,8 @@ def build_table(root: Node, file: str) -> tuple[Table, list[RuleError]]:
             in_node = item.get("in")
             in_states = (tuple(_text(s) for s in in_node.items)
                          if isinstance(in_node, SeqNode) else None)
-            invariants.append(Invariant(iid, b.expr(enode, inv_scope, f"{path}.always", "bool"),
+            invariants.append(Invariant(iid, b.expr(enode, inv_scope, f"{path}.always", "bool",
+                                                    "invariant"),
                                         in_states, _text(item.get("doc")), item.loc))
 
     acc_scope = {**b.symbols_of("param"), **{m: Symbol(m, "metric") for m in METRICS}}
@@ -411,7 +457,8 @@ def build_table(root: Node, file: str) -> tuple[Table, list[RuleError]]:
             cid = _text(item.get("id"))
             enode = item.get("require")
             assert enode is not None
-            e = b.expr(enode, acc_scope, f"acceptance[{i}]({cid}).require", "bool")
+            e = b.expr(enode, acc_scope, f"acceptance[{i}]({cid}).require", "bool",
+                       "acceptance")
             acceptance.append(Criterion(cid, e, _text(item.get("doc")), item.loc))
 
     maneuver = None
@@ -485,9 +532,12 @@ def validate_table(table: Table, root: Node | None = None) -> list[RuleError]:
             seen_ids[t.id] = t
         for end, label in ((t.source, "from"), (t.target, "to")):
             if end not in names:
+                where = t.loc
+                if isinstance(root, MapNode):
+                    where = node_at(root, ["transitions", t.index, label]).loc
                 errors.append(SemanticError(
                     f"unknown state '{end}' in '{label}'{did_you_mean(end, names)}; "
-                    f"states: {', '.join(names)}", t.loc, f"{path}.{label}"))
+                    f"states: {', '.join(names)}", where, f"{path}.{label}"))
         if t.source in final_names:
             errors.append(SemanticError(
                 f"final state '{t.source}' cannot have outgoing transitions", t.loc, path))
@@ -505,10 +555,10 @@ def validate_table(table: Table, root: Node | None = None) -> list[RuleError]:
                 f"duplicate invariant id '{inv.id}' (first used at line "
                 f"{inv_ids[inv.id].loc.line})", inv.loc, f"invariants({inv.id})"))
         inv_ids.setdefault(inv.id, inv)
-        for s in inv.states or ():
-            if s not in names:
+        for sname in inv.states or ():
+            if sname not in names:
                 errors.append(SemanticError(
-                    f"unknown state '{s}'{did_you_mean(s, names)}", inv.loc,
+                    f"unknown state '{sname}'{did_you_mean(sname, names)}", inv.loc,
                     f"invariants({inv.id}).in"))
     m = table.maneuver
     if m is not None:
@@ -518,10 +568,10 @@ def validate_table(table: Table, root: Node | None = None) -> list[RuleError]:
             errors.append(SemanticError(
                 f"unknown transition '{m.start}'{did_you_mean(m.start, ids)}", m.loc,
                 "maneuver.start"))
-        for a in m.arcs:
-            if a not in names:
+        for arc in m.arcs:
+            if arc not in names:
                 errors.append(SemanticError(
-                    f"unknown state '{a}'{did_you_mean(a, names)}", m.loc, "maneuver.arcs"))
+                    f"unknown state '{arc}'{did_you_mean(arc, names)}", m.loc, "maneuver.arcs"))
         for role, reg in (("gap", m.gap), ("lateral", m.lateral)):
             if reg not in regs:
                 errors.append(SemanticError(

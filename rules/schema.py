@@ -43,6 +43,9 @@ _TYPE_NAMES = {"object": "a mapping", "array": "a list", "string": "a string",
                "number": "a number", "boolean": "true or false", "integer": "an integer"}
 
 
+_ALT_EXPR = "an expression (a number or a string such as 'W / 2')"
+
+
 def _describe(value: Any) -> str:
     if value is None:
         return "nothing (null)"
@@ -97,11 +100,11 @@ def _convert(err: jsonschema.ValidationError, root: Node) -> list[SchemaError]:
         return [SchemaError(f"missing required key '{k}'", node.loc, where) for k in missing]
     if validator == "propertyNames" and isinstance(node, MapNode):
         bad = str(err.instance) if not isinstance(err.instance, dict) else ""
-        key = next((k for k, _ in node.items if k.value == bad), None)
+        bad_key = next((k for k, _ in node.items if k.value == bad), None)
         return [
             SchemaError(
                 f"'{bad}' is not a valid name (letters, digits and _, starting with a letter)",
-                key.loc if key else node.loc,
+                bad_key.loc if bad_key else node.loc,
                 dotted([*path, bad]),
             )
         ]
@@ -115,11 +118,24 @@ def _convert(err: jsonschema.ValidationError, root: Node) -> list[SchemaError]:
         names = " or ".join(_TYPE_NAMES.get(w, w) for w in wants)
         return [SchemaError(f"expected {names}, got {_describe(err.instance)}", node.loc, where)]
     if validator == "oneOf":
+        branches = err.validator_value if isinstance(err.validator_value, list) else []
+        obj = next((i for i, b in enumerate(branches)
+                    if isinstance(b, dict) and b.get("type") == "object"), None)
+        if obj is not None and isinstance(err.instance, dict):
+            # the long form was meant (e.g. a register {init: ..., range: ...}):
+            # report what is wrong inside it, not that it is no expression
+            inner = [c for c in (err.context or []) if c.relative_schema_path
+                     and c.relative_schema_path[0] == obj]
+            if inner:
+                return [x for c in inner for x in _convert(c, root)]
         if isinstance(err.instance, (dict, list)) or err.instance is None or err.instance == "":
+            alts = [_ALT_EXPR]
+            if obj is not None:
+                required = list(branches[obj].get("required", []))
+                keys = required + sorted(set(branches[obj].get("properties", {})) - set(required))
+                alts.append(f"a mapping with {', '.join(keys)}")
             return [SchemaError(
-                f"expected an expression (a number or a string such as 'W / 2'), got "
-                f"{_describe(err.instance)}", node.loc, where)]
-        # register shorthand vs full form: report the inner problems
+                f"expected {' or '.join(alts)}, got {_describe(err.instance)}", node.loc, where)]
         inner = [c for c in (err.context or []) if c.validator != "type"]
         if inner:
             return [x for c in inner for x in _convert(c, root)]

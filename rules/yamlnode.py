@@ -43,9 +43,21 @@ class Node:
 
 @dataclass
 class ScalarNode(Node):
+    """A scalar; ``src`` is its source text as written (quotes, block header, line breaks)."""
+
     value: Scalar
     raw: str
     style: str | None  # None = plain, "'" or '"' quoted, "|" / ">" block
+    src: str = ""
+
+    def loc_at(self, offset: int) -> Loc:
+        """Where character ``offset`` of the scalar's *value* (``raw``) is in the file.
+
+        Exact for plain, quoted and block scalars over several lines: the
+        non-blank characters of the value are matched, in order, against the
+        source text (folding, indentation, quotes and escapes skipped).
+        """
+        return _locate(self, offset)
 
 
 @dataclass
@@ -74,7 +86,13 @@ _INT = re.compile(r"[-+]?[0-9]+\Z")
 _FLOAT = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?\Z")
 _FLOAT_BOTH = re.compile(r"[-+]?([0-9]+\.[0-9]*|\.[0-9]+)([eE][-+][0-9]+)?\Z")
 _BASE60 = re.compile(r"[-+]?[0-9][0-9_]*(:[0-5]?[0-9])+(\.[0-9_]*)?\Z")
-_YAML11_BOOL = {"yes", "no", "on", "off", "y", "n"}
+_YAML11_TRUE = {"y", "yes", "on"}
+_YAML11_BOOL = {form for w in ("y", "n", "yes", "no", "on", "off")
+                for form in {w, w.capitalize(), w.upper()}}
+# the YAML 1.2 core schema spells these exactly so (``tRUE`` is a string)
+_NULL = {"", "~", "null", "Null", "NULL"}
+_TRUE = {"true", "True", "TRUE"}
+_FALSE = {"false", "False", "FALSE"}
 _NONFINITE = re.compile(r"[-+]?\.(inf|nan)\Z", re.IGNORECASE)
 _OTHER_BASES = re.compile(r"[-+]?0[oxb][0-9a-fA-F_]+\Z")
 
@@ -82,14 +100,24 @@ MAX_NODES = 20_000
 MAX_DEPTH = 40
 
 
-def resolve_plain(raw: str, loc: Loc) -> Scalar:
-    """Resolve a plain scalar by the YAML 1.2 core schema, refusing 1.1 traps."""
-    low = raw.lower()
-    if raw in ("", "~") or low == "null":
+def resolve_plain(raw: str, loc: Loc, *, key: bool = False) -> Scalar:
+    """Resolve a plain scalar by the YAML 1.2 core schema, refusing 1.1 traps.
+
+    ``key`` says the scalar is a mapping key (the messages then say how to
+    write it as a name).
+    """
+    if raw in _NULL:
         return None
-    if low in ("true", "false"):
-        return low == "true"
-    if low in _YAML11_BOOL:
+    if raw in _TRUE or raw in _FALSE:
+        return raw in _TRUE
+    if raw in _YAML11_BOOL:
+        if key:
+            raise YamlError(
+                f"key '{raw}' is the boolean {str(raw.lower() in _YAML11_TRUE).lower()} in "
+                f"YAML 1.1 (a string only in YAML 1.2); quote it ('{raw}': ...) to use it "
+                "as a name",
+                loc,
+            )
         raise YamlError(
             f"'{raw}' is a boolean in YAML 1.1 but a string in YAML 1.2; write true or false, "
             f"or quote it ('{raw}') if you mean the text",
@@ -120,7 +148,8 @@ def resolve_plain(raw: str, loc: Loc) -> Scalar:
         if not _FLOAT_BOTH.match(raw):
             raise YamlError(
                 f"'{raw}' is a string in YAML 1.1 and a number in YAML 1.2; "
-                f"write it with a dot and a signed exponent (e.g. {_canon(raw)}) or without exponent",
+                f"write it with a dot and a signed exponent (e.g. {_canon(raw)}) or without "
+                "exponent",
                 loc,
             )
         value = float(raw)
@@ -142,6 +171,39 @@ def _canon(raw: str) -> str:
         return f"{float(raw):.1e}".replace("e+0", "e+").replace("e-0", "e-")
     except ValueError:
         return raw
+
+
+def _locate(node: ScalarNode, offset: int) -> Loc:
+    quoted = node.style in ("'", '"')
+    fallback = node.loc.shifted(offset + (1 if quoted else 0))
+    src, text = node.src, node.raw
+    target = offset
+    while 0 <= target < len(text) and text[target].isspace():
+        target += 1
+    if not src or not 0 <= target < len(text):
+        return fallback
+    if quoted:
+        start = 1
+    elif node.style in ("|", ">"):
+        nl = src.find("\n")
+        start = len(src) if nl < 0 else nl + 1
+    else:
+        start = 0
+    j = start
+    for k in range(target + 1):
+        ch = text[k]
+        if ch.isspace():
+            continue
+        hit = src.find(ch, j)
+        if hit < 0:
+            return fallback
+        j = hit + 1
+    found = j - 1
+    before = src[:found]
+    lines = before.count("\n")
+    if lines == 0:
+        return node.loc.shifted(found)
+    return Loc(node.loc.file, node.loc.line + lines, found - before.rfind("\n"))
 
 
 def _loc(file: str, mark: Any) -> Loc:
@@ -167,7 +229,7 @@ def parse_yaml(text: str, file: str) -> Node:
     yaml = YAML(typ="safe", pure=True)
     try:
         events = yaml.parse(io.StringIO(text))
-        return _build(events, file)
+        return _build(events, file, text)
     except RuleError:
         raise
     except MarkedYAMLError as exc:
@@ -181,7 +243,7 @@ def parse_yaml(text: str, file: str) -> Node:
         raise YamlError("YAML nested too deeply", Loc(file, 1, 1)) from None
 
 
-def _build(events: Any, file: str) -> Node:
+def _build(events: Any, file: str, text: str = "") -> Node:
     stack: list[Node] = []
     pending_key: list[ScalarNode | None] = []
     seen_keys: list[dict[Any, ScalarNode]] = []
@@ -256,12 +318,16 @@ def _build(events: Any, file: str) -> Node:
             if isinstance(event, ev.ScalarEvent):
                 style = event.style
                 raw = str(event.value)
-                value: Scalar = resolve_plain(raw, loc) if style is None and tag is None else raw
-                attach(ScalarNode(loc, value, raw, style))
+                is_key = bool(stack) and isinstance(stack[-1], MapNode) and pending_key[-1] is None
+                value: Scalar = (resolve_plain(raw, loc, key=is_key)
+                                 if style is None and tag is None else raw)
+                src = text[event.start_mark.index:event.end_mark.index] if text else ""
+                attach(ScalarNode(loc, value, raw, style, src))
             else:
                 if len(stack) >= MAX_DEPTH:
                     raise YamlError(f"YAML nested deeper than {MAX_DEPTH} levels", loc)
-                node: Node = SeqNode(loc) if isinstance(event, ev.SequenceStartEvent) else MapNode(loc)
+                node: Node = (SeqNode(loc) if isinstance(event, ev.SequenceStartEvent)
+                              else MapNode(loc))
                 attach(node)
                 stack.append(node)
                 if isinstance(node, MapNode):

@@ -1,0 +1,2 @@
+# expect: 2:1: expected a mapping, got a list
+- table: mini

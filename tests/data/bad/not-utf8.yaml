@@ -1,0 +1,3 @@
+table: mini
+# café in Latin-1
+source: Andrade et al.

@@ -1,0 +1,20 @@
+# expect: 8:19: key 'n' is the boolean false in YAML 1.1 (a string only in YAML 1.2); quote it ('n': ...) to use it as a name
+table: mini
+vehicle: {W: 260, L: 480, l: 335, b: 65, theta_max: 30 deg}
+params:
+  d_min: 0.15 * W
+inputs:
+  SF1: {range: [20, 4000], unit: mm}
+registers: {p: 0, n: 0}
+outputs:
+  speed: {range: [-200, 200]}
+  steer: {range: [-30 deg, 30 deg]}
+states:
+  SEARCH: {initial: true, speed: 100, steer: 0}
+  DONE: {final: true, speed: 0, steer: 0}
+transitions:
+  - id: go
+    from: SEARCH
+    to: DONE
+    when: SF1 > d_min + W
+    set: {p: SF1}
