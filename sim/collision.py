@@ -15,18 +15,21 @@ F1`` (the footprints at the two poses). Hence
   chord ``c_max`` bounds every chord.
 
 So the region swept during the step is contained in ``hull(F0 u F1)``
-enlarged by ``c_max / 2 * tan(|dphi| / 4)`` (a mitred buffer of a convex
-polygon contains the round one). An obstacle that does not meet this
-polygon was not touched during the step, whatever its thickness: no
-tunnelling. Steps turning more than ``max_turn`` are split into sub-steps.
+enlarged by ``c_max / 2 * tan(|dphi| / 4)``; we enlarge by the Minkowski
+sum with a square of that half-side (the hull of the corners of small squares
+around the eight body corners), which contains the round enlargement. An
+obstacle that does not meet this polygon was not touched during the step,
+whatever its thickness: no tunnelling. Steps turning more than ``max_turn``
+are split into sub-steps.
 
 The hull is conservative: every point of it lies within ``c_max`` of ``F0``
 (a convex combination of ``q0`` and ``q1``), so it over-reports by at most
 ``c_max + sagitta`` (~1-2 mm per step at the paper's speeds). The exact
 check, :meth:`CollisionChecker.check_step`, therefore re-checks a coarse hit
 on sub-steps in which no body point travels more than ``tol`` (0.05 mm) and
-bisects the first hitting sub-step for the contact time: a collision is
-reported iff the body comes within ``tol`` of an obstacle.
+bisects the first hitting sub-step for the contact time: no contact is ever
+missed, and a reported one means the body came within about ``tol`` of the
+obstacle (the tests pin both directions).
 
 Touching counts as a collision (shapely ``intersects``): a clearance of
 exactly 0 is a contact.
@@ -101,13 +104,25 @@ def swept_polygon(
         return shapely.union_all(pieces)
     c0 = vehicle.corners(pose0)
     c1 = vehicle.corners(pose1)
-    hull = shapely.convex_hull(shapely.multipoints(np.vstack([c0, c1])))
+    pts = np.vstack([c0, c1])
     if dphi != 0.0:
         c_max = float(np.max(np.hypot(*(c1 - c0).T)))
-        sag = c_max / 2 * math.tan(abs(dphi) / 4)
-        if sag > 0:
-            hull = shapely.buffer(hull, sag, join_style="mitre", mitre_limit=10.0)
-    return hull
+        pts = _inflate(pts, c_max / 2 * math.tan(abs(dphi) / 4))
+    return shapely.convex_hull(shapely.multipoints(pts))
+
+
+_SQUARE = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]])
+
+
+def _inflate(pts: FloatArray, r: ArrayLike) -> FloatArray:
+    """Points ``pts (..., n, 2)`` replaced by the corners of squares of half-side ``r``.
+
+    ``hull(pts + square) = hull(pts) + square``, which contains the disc
+    enlargement by ``r``: a sound, buffer-free dilation of a convex hull.
+    """
+    ra = np.asarray(r, dtype=float)[..., None, None, None]
+    out = pts[..., :, None, :] + ra * _SQUARE  # (..., n, 4, 2)
+    return np.asarray(out.reshape(*pts.shape[:-2], -1, 2))
 
 
 def _arc_poses(pose0: Pose, pose1: Pose, n: int) -> list[Pose]:
@@ -153,12 +168,21 @@ class CollisionChecker:
         self.names = world.names
         self.polygons = world.polygons
         self.min_clearance = np.full(len(self.names), np.inf)
+        self._cache: dict[Pose, FloatArray] = {}
+
+    def _corners(self, pose: Pose) -> FloatArray:
+        c = self._cache.get(pose)
+        if c is None:
+            if len(self._cache) > 8:
+                self._cache.clear()
+            c = self._cache[pose] = self.vehicle.corners(pose)
+        return c
 
     def clearance(self, pose: Pose) -> FloatArray:
         """Distance [mm] from the footprint at ``pose`` to each obstacle (0 when touching)."""
         if len(self.names) == 0:
             return np.zeros(0)
-        fp = self.vehicle.footprint(pose)
+        fp = shapely.Polygon(self._corners(pose))
         return np.asarray(shapely.distance(fp, self.polygons), dtype=float)
 
     def observe(self, pose: Pose) -> FloatArray:
@@ -184,8 +208,8 @@ class CollisionChecker:
         """
         if len(self.names) == 0:
             return []
-        c0 = self.vehicle.corners(pose0)
-        c1 = self.vehicle.corners(pose1)
+        c0 = self._corners(pose0)
+        c1 = self._corners(pose1)
         dphi = abs(pose1.phi - pose0.phi)
         reach = float(np.max(np.hypot(*(c1 - c0).T)))
         reach += reach / 2 * math.tan(dphi / 4) + 1e-6
@@ -323,12 +347,10 @@ def swept_polygons_np(
     c0 = footprint_corners_np(x0, y0, phi0, vehicle)
     c1 = footprint_corners_np(x1, y1, phi1, vehicle)
     pts = np.concatenate([c0, c1], axis=-2)  # (..., 8, 2)
-    hull = shapely.convex_hull(shapely.multipoints(pts))
     dphi = np.abs(np.asarray(phi1, dtype=float) - np.asarray(phi0, dtype=float))
     c_max = np.max(np.hypot(c1[..., 0] - c0[..., 0], c1[..., 1] - c0[..., 1]), axis=-1)
-    sag = c_max / 2 * np.tan(dphi / 4)
-    buffered = shapely.buffer(hull, sag, join_style="mitre", mitre_limit=10.0)
-    return np.asarray(np.where(sag > 0, buffered, hull))
+    sag = np.broadcast_to(c_max / 2 * np.tan(dphi / 4), c_max.shape)
+    return np.asarray(shapely.convex_hull(shapely.multipoints(_inflate(pts, sag))))
 
 
 def intersects_matrix(polys: ArrayLike, obstacles: ArrayLike) -> NDArray[np.bool_]:

@@ -205,7 +205,7 @@ def scenario_from_text(text: str, *, file: str = "<scenario>") -> World:
             kw["kerb"] = pm["kerb"]
         try:
             world = World.paper(
-                ctx.number(pm, "d", "paper", positive=True),
+                ctx.number(pm, "d", "paper"),
                 ctx.number(pm, "p", "paper", positive=True),
                 vehicle=vehicle,
                 **kw,

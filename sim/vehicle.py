@@ -103,7 +103,18 @@ class VehicleParams:
 
     def corners(self, pose: Pose) -> FloatArray:
         """Body corners in the world frame [mm], shape (4, 2), counter-clockwise."""
-        return footprint_corners_np(pose.x, pose.y, pose.phi, self)
+        c, s = math.cos(pose.phi), math.sin(pose.phi)
+        hw = self.W / 2
+        xr, xf = -self.b, self.L - self.b
+        x, y = pose.x, pose.y
+        return np.array(
+            [
+                [x + c * xr + s * hw, y + s * xr - c * hw],
+                [x + c * xf + s * hw, y + s * xf - c * hw],
+                [x + c * xf - s * hw, y + s * xf + c * hw],
+                [x + c * xr - s * hw, y + s * xr + c * hw],
+            ]
+        )
 
     def footprint(self, pose: Pose) -> shapely.Polygon:
         """Body outline at ``pose`` as a shapely polygon [mm]."""

@@ -193,6 +193,8 @@ class World:
         d : float
             Lateral distance [mm] from the moving car's right side to the
             parked cars' left sides; parked centres at ``y = -(W + d)``.
+            ``d <= 0`` is allowed (> -W): the start then overlaps the row
+            laterally, and a start alongside a parked car is a collision at 0.
         p : float
             Gap length [mm], rear car's front bumper at ``x = -p``, front
             car's rear bumper at ``x = 0``.
@@ -220,8 +222,8 @@ class World:
         World
         """
         v = vehicle if vehicle is not None else VehicleParams()
-        if not (math.isfinite(d) and d > 0):
-            raise ValueError(f"d must be finite and > 0, got {d!r}")
+        if not (math.isfinite(d) and d > -v.W):
+            raise ValueError(f"d must be finite and > -W, got {d!r}")
         if not (math.isfinite(p) and p > 0):
             raise ValueError(f"p must be finite and > 0, got {p!r}")
         W, L = v.W, v.L
