@@ -212,7 +212,7 @@ class CollisionChecker:
         c1 = self._corners(pose1)
         dphi = abs(pose1.phi - pose0.phi)
         reach = float(np.max(np.hypot(*(c1 - c0).T)))
-        reach += reach / 2 * math.tan(dphi / 4) + 1e-6
+        reach += math.sqrt(2.0) * reach / 2 * math.tan(dphi / 4) + 1e-6  # square inflation
         if clear0 is not None and dphi <= math.radians(20.0):
             cand = np.nonzero(clear0 <= reach)[0]
             if cand.size == 0:
@@ -351,6 +351,28 @@ def swept_polygons_np(
     c_max = np.max(np.hypot(c1[..., 0] - c0[..., 0], c1[..., 1] - c0[..., 1]), axis=-1)
     sag = np.broadcast_to(c_max / 2 * np.tan(dphi / 4), c_max.shape)
     return np.asarray(shapely.convex_hull(shapely.multipoints(_inflate(pts, sag))))
+
+
+def step_reach_np(
+    x0: ArrayLike,
+    y0: ArrayLike,
+    phi0: ArrayLike,
+    x1: ArrayLike,
+    y1: ArrayLike,
+    phi1: ArrayLike,
+    vehicle: VehicleParams,
+) -> FloatArray:
+    """How far [mm] beyond the start footprint the swept hull of each step can reach.
+
+    ``c_max + sagitta`` (see the module docstring). A batch engine only needs
+    the (slower) swept-hull test for vehicles whose clearance at the start
+    of the step is ``<= reach``; all others cannot touch anything this step.
+    """
+    c0 = footprint_corners_np(x0, y0, phi0, vehicle)
+    c1 = footprint_corners_np(x1, y1, phi1, vehicle)
+    c_max = np.max(np.hypot(c1[..., 0] - c0[..., 0], c1[..., 1] - c0[..., 1]), axis=-1)
+    dphi = np.abs(np.asarray(phi1, dtype=float) - np.asarray(phi0, dtype=float))
+    return np.asarray(c_max * (1.0 + math.sqrt(2.0) / 2 * np.tan(dphi / 4)) + 1e-9, dtype=float)
 
 
 def intersects_matrix(polys: ArrayLike, obstacles: ArrayLike) -> NDArray[np.bool_]:

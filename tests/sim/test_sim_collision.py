@@ -13,6 +13,7 @@ from sim.collision import (
     clearance_matrix,
     footprint_polygons,
     intersects_matrix,
+    step_reach_np,
     swept_polygons_np,
 )
 
@@ -146,3 +147,19 @@ def test_batch_helpers(veh: VehicleParams) -> None:
     assert intersects_matrix(swept, obstacles)[:, 1].tolist() == [True, True, True]
     turn = swept_polygons_np([0.0], [0.0], [0.0], [50.0], [5.0], [0.2], veh)
     assert turn[0].covers(veh.footprint(Pose(50, 5, 0.2)))
+
+
+def test_step_reach_bounds_the_swept_hull(veh: VehicleParams) -> None:
+    rng = np.random.default_rng(11)
+    x0, y0 = rng.uniform(-100, 100, (2, 30))
+    phi0 = rng.uniform(-1, 1, 30)
+    v = rng.uniform(-300, 300, 30)
+    th = rng.uniform(-0.5, 0.5, 30)
+    from sim import step_arc_np
+
+    x1, y1, phi1 = step_arc_np(x0, y0, phi0, v, th, 0.1, veh.l)
+    reach = step_reach_np(x0, y0, phi0, x1, y1, phi1, veh)
+    swept = swept_polygons_np(x0, y0, phi0, x1, y1, phi1, veh)
+    start = footprint_polygons(x0, y0, phi0, veh)
+    for i in range(30):
+        assert swept[i].hausdorff_distance(start[i]) <= reach[i] + 1e-9
