@@ -1,7 +1,90 @@
-"""``baliza check``: being written; registers nothing yet."""
+"""``baliza check RULES`` and ``baliza verify [RULES]``.
 
+``check`` runs the structural, guard, partial-operation and z3 checks
+(reachability, invariants by k-induction and bounded model checking);
+``verify`` adds the geometry obligations (``verify.geometry``, when present) and
+the closed-loop search hook. Exit codes: 0 all proved, 1 a violated error,
+2 invalid input, 3 inconclusive.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
 from typing import Any
 
 
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--format", choices=("text", "json", "sarif", "junit"), default="text")
+    p.add_argument("--depth", type=int, default=10, metavar="K",
+                   help="bound of the bounded model checking, in ticks (default 10)")
+    p.add_argument("--induction", type=int, default=3, metavar="K",
+                   help="largest k tried for k-induction (default 3)")
+    p.add_argument("--timeout", type=float, default=2.0, metavar="S",
+                   help="timeout of one solver query in seconds (default 2)")
+    p.add_argument("--output", "-o", metavar="FILE", help="write the report to FILE")
+    p.add_argument("--max-step", action="store_true",
+                   help="assume inputs change by at most their max_step per tick")
+    p.add_argument("--odometer", metavar="INPUT",
+                   help="assume INPUT moves with the sign of the commanded speed")
+    p.add_argument("--no-missing", action="store_true",
+                   help="do not model missing readings (shorter witnesses, fewer behaviours)")
+    p.add_argument("--verbose", "-v", action="store_true",
+                   help="text: show every result and every witness")
+    p.add_argument("--ascii", action="store_true", help="text: ASCII symbols only")
+
+
 def add_parser(sub: Any) -> None:
-    return None
+    p = sub.add_parser("check", help="prove or refute a rule table (z3: structure, guards, "
+                       "partial operations, reachability, invariants)")
+    p.add_argument("rules", metavar="RULES", help="rule file path or bundled table name")
+    _common(p)
+    p.set_defaults(func=cmd_check, geometry=False)
+    p = sub.add_parser("verify", help="every check + geometry (Eq. 1/5) + closed-loop search")
+    p.add_argument("rules", metavar="RULES", nargs="?", default="paper",
+                   help="rule file path or bundled table name (default: paper)")
+    _common(p)
+    p.set_defaults(func=cmd_check, geometry=True)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from rules import load
+
+    from .bmc import Options
+    from .checks import run_checks
+    from .cli import UsageError
+    from .report import render
+
+    if args.depth < 1 or args.depth > 200:
+        raise UsageError("--depth must be between 1 and 200")
+    if args.timeout <= 0:
+        raise UsageError("--timeout must be positive")
+    if args.induction < 1:
+        raise UsageError("--induction must be at least 1")
+    table = load(args.rules)
+    if args.odometer and args.odometer not in {i.name for i in table.inputs}:
+        raise UsageError(f"--odometer: no input named '{args.odometer}'")
+    opts = Options(depth=args.depth, induction=args.induction, timeout=args.timeout,
+                   missing=not args.no_missing, max_step=args.max_step,
+                   odometer=args.odometer)
+    report = run_checks(table, opts, geometry=args.geometry, closed_loop=args.geometry)
+    kw: dict[str, Any] = {}
+    if args.format == "text":
+        enc = getattr(sys.stdout, "encoding", None) or "ascii"
+        try:
+            "✓✗→—".encode(enc)
+            ascii_only = args.ascii
+        except (UnicodeEncodeError, LookupError):
+            ascii_only = True
+        kw = {"verbose": args.verbose, "ascii_only": ascii_only or bool(args.output and
+                                                                       args.ascii)}
+    text = render(report, args.format, **kw)
+    if args.output:
+        try:
+            with open(args.output, "w", encoding="utf-8") as fh:
+                fh.write(text)
+        except OSError as exc:
+            raise UsageError(f"cannot write {args.output}: {exc}") from None
+    else:
+        sys.stdout.write(text)
+    return report.exit_code

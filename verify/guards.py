@@ -1,0 +1,303 @@
+"""Guard checks, per state, over the declared input domains and the proved facts.
+
+The domain of a state ``s`` is every configuration the engine can be in before a
+tick while in ``s`` -- over-approximated soundly by :meth:`verify.bmc.Analysis.frame`
+(the initial configuration, or any configuration satisfying every property
+proved by induction, which includes the proved register ranges) -- combined with
+every *present* reading in its declared range.
+
+``guard.dead`` (error)
+    the guard can never hold there (unsat): the transition can never fire.
+``guard.shadowed`` (error)
+    the guard can hold, but only where an earlier (higher-priority) guard holds
+    too: priority makes the transition dead.
+``guard.fires`` (info)
+    proved live: a trace on which it fires, found by BMC and replayed on the engine.
+``guard.overlap`` (warning)
+    two guards of the same state can hold together; the earlier one wins. The
+    witness values are confirmed by evaluating both guards in floats; they lie in
+    the over-approximated domain and are not necessarily reachable.
+``guard.gap`` (info, or error for a ``complete: true`` state)
+    no guard holds for some present readings: the machine stays. For a complete
+    state the gap must be shown on a replayed engine trace to be ``violated``;
+    a gap only in the over-approximated domain is ``unknown``.
+
+Verdicts on the *unsat* side (dead, shadowed, disjoint, no gap) are proofs over
+the over-approximation, hence sound.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import z3
+
+from rules.evaluate import EvalError, compile_scalar
+from rules.expr import Name
+from rules.model import Table, Transition
+
+from .bmc import Analysis, Frame, Unrolling
+from .results import Location, Result, Verdict
+from .z3terms import model_value
+
+
+def _point(fr: Frame, x: Any, m: z3.ModelRef, state: str) -> dict[str, Any]:
+    return {"state": state,
+            "registers": {r: model_value(m, v) for r, v in fr.config.regs.items()},
+            "inputs": {i: model_value(m, v) for i, v in x.values.items()}}
+
+
+def _eval_guards(table: Table, trs: list[Transition], point: dict[str, Any]) -> list[bool] | None:
+    env = {**table.constants, **point["registers"], **point["inputs"]}
+    try:
+        return [bool(compile_scalar(t.guard)(env)) for t in trs]
+    except EvalError:
+        return None
+
+
+def _probe(table: Table, point: dict[str, Any],
+           ok: Callable[[dict[str, Any]], bool]) -> dict[str, Any] | None:
+    """``point`` or the first nudged copy of it (one value moved by a relative
+    epsilon; inputs kept in range) on which ``ok`` holds in floats.
+
+    z3 likes models on a guard's boundary, where the float evaluation may decide
+    the other way; a nudged point is an equally valid witness."""
+    if ok(point):
+        return point
+    doms = {i.name: (i.lo, i.hi) for i in table.inputs}
+    for eps in (1e-12, 1e-9, 1e-6, 1e-3):
+        for group in ("inputs", "registers"):
+            for name, v in point[group].items():
+                for sign in (1.0, -1.0):
+                    w = v + sign * eps * max(1.0, abs(v))
+                    if group == "inputs":
+                        lo, hi = doms[name]
+                        w = min(hi, max(lo, w))
+                    cand = {**point, group: {**point[group], name: w}}
+                    if ok(cand):
+                        return cand
+    return None
+
+
+def guard_results(table: Table, an: Analysis) -> list[Result]:
+    """All guard results of ``table`` (``an`` must have run)."""
+    out: list[Result] = []
+    for s in table.states:
+        trs = list(table.outgoing(s.name))
+        if not trs:
+            continue
+        out.extend(_state(table, an, s.name, trs, s.complete))
+    return out
+
+
+def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
+           complete: bool) -> list[Result]:
+    t0 = time.perf_counter()
+    fr = an.frame(f"g.{state}")
+    enc = fr.enc
+    x = enc.tick("now")
+    env = enc.env(fr.config, x)
+    sv = fr.solver
+    sv.add(fr.config.state == enc.sid[state], enc.in_domain(x),
+           *[z3.Not(x.miss[n]) for n in x.miss])
+    guards = [enc.ctx.bool(t.guard, env) for t in trs]
+    fr.flush()
+    res: list[Result] = []
+    tag = lambda: time.perf_counter() - t0  # noqa: E731
+
+    def check(*f: z3.BoolRef) -> tuple[z3.CheckSatResult, z3.ModelRef | None]:
+        r = sv.check(*f)
+        return r, (sv.model() if r == z3.sat else None)
+
+    # liveness of each guard, with priority
+    for i, t in enumerate(trs):
+        loc = Location.of(t.guard_loc)
+        r, _ = check(guards[i])
+        if r == z3.unsat:
+            res.append(Result(f"guard.dead.{t.id}", "guard.dead", Verdict.VIOLATED, loc,
+                              f"transition {t.id}: its guard '{t.guard}' can never hold in "
+                              f"{state} (for any reading in range and any reachable register "
+                              "values): the transition is dead", severity="error",
+                              seconds=tag()))
+            continue
+        if r == z3.unknown:
+            res.append(Result(f"guard.dead.{t.id}", "guard.dead", Verdict.UNKNOWN, loc,
+                              f"transition {t.id}: solver: {sv.reason_unknown()}",
+                              seconds=tag()))
+            continue
+        r2, _ = check(guards[i], *[z3.Not(g) for g in guards[:i]])
+        if r2 == z3.unsat:
+            by = ", ".join(p.id for p in trs[:i])
+            res.append(Result(f"guard.shadowed.{t.id}", "guard.shadowed", Verdict.VIOLATED,
+                              loc, f"transition {t.id} is wholly shadowed: whenever its guard "
+                              f"holds, an earlier transition of {state} ({by}) fires first; "
+                              "it can never fire", severity="error", seconds=tag()))
+            continue
+        res.append(_fires(table, an, t, loc, tag))
+    # pairwise overlaps
+    for i in range(len(trs)):
+        for j in range(i + 1, len(trs)):
+            a, b = trs[i], trs[j]
+            rid = f"guard.overlap.{state}.{a.id}~{b.id}"
+            loc = Location.of(b.guard_loc)
+            r, m = check(guards[i], guards[j])
+            if r == z3.unsat:
+                res.append(Result(rid, "guard.overlap", Verdict.PROVED, loc,
+                                  f"guards of {a.id} and {b.id} never hold together",
+                                  severity="warning", seconds=tag()))
+            elif r == z3.sat and m is not None:
+                pt0 = _point(fr, x, m, state)
+                pair = [a, b]
+                got = _probe(table, pt0,
+                             lambda p, pair=pair: _eval_guards(table, pair, p) == [True, True])
+                pt = got or pt0
+                if got is not None:
+                    res.append(Result(rid, "guard.overlap", Verdict.VIOLATED, loc,
+                                      f"guards of {a.id} and {b.id} can hold together; "
+                                      f"{a.id} (earlier in the file) takes priority",
+                                      witness=pt, severity="warning", seconds=tag()))
+                else:
+                    res.append(Result(rid, "guard.overlap", Verdict.UNKNOWN, loc,
+                                      f"z3 found a common point of {a.id} and {b.id} that the "
+                                      "float evaluation did not confirm (boundary or "
+                                      "abstraction)", witness=pt, severity="warning",
+                                      seconds=tag()))
+            else:
+                res.append(Result(rid, "guard.overlap", Verdict.UNKNOWN, loc,
+                                  f"solver: {sv.reason_unknown()}", severity="warning",
+                                  seconds=tag()))
+    # gaps
+    st = table.state(state)
+    loc = Location.of(st.loc)
+    sev = "error" if complete else "info"
+    r, m = check(*[z3.Not(g) for g in guards])
+    rid = f"guard.gap.{state}"
+    if r == z3.unsat:
+        res.append(Result(rid, "guard.gap", Verdict.PROVED, loc,
+                          f"in {state} some guard always holds (for readings in range)",
+                          severity=sev, seconds=tag()))
+    elif r == z3.sat and m is not None:
+        pt0 = _point(fr, x, m, state)
+
+        def none_holds(p: dict[str, Any]) -> bool:
+            ev = _eval_guards(table, trs, p)
+            return ev is not None and not any(ev)
+
+        got = _probe(table, pt0, none_holds)
+        pt = got or pt0
+        if not complete:
+            confirmed = got is not None
+            res.append(Result(rid, "guard.gap", Verdict.VIOLATED if confirmed else Verdict.UNKNOWN,
+                              loc, f"in {state} no guard holds for some readings in range: "
+                              "the machine stays (implicit stay)", witness=pt, severity="info",
+                              seconds=tag()))
+        else:
+            rows = _stay_trace(table, an, state)
+            if rows is not None:
+                res.append(Result(rid, "guard.gap", Verdict.VIOLATED, loc,
+                                  f"{state} is declared complete, but on this replayed trace "
+                                  f"no transition fires in {state} with every reading present",
+                                  witness={"trace": rows, "point": pt}, severity="error",
+                                  seconds=tag()))
+            else:
+                res.append(Result(rid, "guard.gap", Verdict.UNKNOWN, loc,
+                                  f"{state} is declared complete; no guard holds at the witness "
+                                  "point of the over-approximated domain, but no engine trace "
+                                  f"within {an.options.depth} ticks reaches such a gap",
+                                  witness=pt, severity="error", seconds=tag()))
+    else:
+        res.append(Result(rid, "guard.gap", Verdict.UNKNOWN, loc,
+                          f"solver: {sv.reason_unknown()}", severity=sev, seconds=tag()))
+    return res
+
+
+def _fires(table: Table, an: Analysis, t: Transition, loc: Location,
+           tag: Callable[[], float]) -> Result:
+    tix = an.enc.tid[t.id]
+
+    def target(k: int, u: Unrolling) -> z3.BoolRef:
+        return u.steps[k - 1].fired == tix
+
+    def accept(rows: list[dict[str, Any]], err: str | None, k: int) -> bool:
+        return err is None and len(rows) == k and rows[-1]["transition"] == t.id
+
+    verdict, rows, reason = an.find(target, an.options.depth, accept)
+    if verdict is Verdict.VIOLATED:
+        return Result(f"guard.fires.{t.id}", "guard.fires", Verdict.PROVED, loc,
+                      f"transition {t.id} fires on a replayed {len(rows or [])}-tick trace",
+                      witness={"trace": rows}, severity="info", seconds=tag())
+    why = reason or f"no trace within {an.options.depth} ticks fires it"
+    return Result(f"guard.fires.{t.id}", "guard.fires", Verdict.UNKNOWN, loc,
+                  f"transition {t.id}: its guard can hold in the over-approximated domain, "
+                  f"but {why}", severity="warning", seconds=tag())
+
+
+def _stay_trace(table: Table, an: Analysis, state: str) -> list[dict[str, Any]] | None:
+    sid = an.enc.sid[state]
+
+    def target(k: int, u: Unrolling) -> z3.BoolRef:
+        x = u.ticks[k - 1]
+        return z3.And(u.configs[k - 1].state == sid, u.steps[k - 1].fired == -1,
+                      *[z3.Not(mv) for mv in x.miss.values()])
+
+    def accept(rows: list[dict[str, Any]], err: str | None, k: int) -> bool:
+        if err is not None or len(rows) != k:
+            return False
+        last = rows[-1]
+        present = all(last["inputs"][i.name] == last["inputs"][i.name]  # not NaN
+                      and i.lo <= last["inputs"][i.name] <= i.hi for i in table.inputs)
+        return last["source"] == state and last["transition"] is None and present
+
+    verdict, rows, _ = an.find(target, an.options.depth, accept)
+    return rows if verdict is Verdict.VIOLATED else None
+
+
+def vacuity_results(table: Table, an: Analysis) -> list[Result]:
+    """``invariant.vacuity``: invariants that hold vacuously (warning)."""
+    from .structural import graph_reachable
+
+    greach = graph_reachable(table)
+    out: list[Result] = []
+    for inv in table.invariants:
+        rid = f"invariant.vacuity.{inv.id}"
+        loc = Location.of(inv.loc)
+        if inv.states is not None:
+            dead = [s for s in inv.states if s not in greach
+                    or an.reach[s].verdict is Verdict.PROVED]
+            if len(dead) == len(inv.states):
+                out.append(Result(rid, "invariant.vacuity", Verdict.VIOLATED, loc,
+                                  f"invariant {inv.id} holds vacuously: its states "
+                                  f"({', '.join(inv.states)}) are unreachable",
+                                  severity="warning"))
+                continue
+        names = {n.id for n in inv.expr.walk()
+                 if isinstance(n, Name) and n.kind not in ("const", "param")}
+        if not names:
+            out.append(Result(rid, "invariant.vacuity", Verdict.VIOLATED, loc,
+                              f"invariant {inv.id} reads no input, register or output: it is "
+                              "a fact about constants, not about the controller",
+                              severity="warning"))
+            continue
+        enc = an.enc
+        c = enc.config(f"vac.{inv.id}")
+        x = enc.tick(f"vac.{inv.id}")
+        outs = {o: z3.Real(f"vac.{inv.id}.{o}") for o in ("speed", "steer")}
+        s = z3.Solver()
+        s.set("timeout", int(an.options.timeout * 1000))
+        term = enc.prop(inv.expr, None, c, x, outs)
+        s.add(enc.in_domain(x), *enc.ctx.side)
+        r = s.check(z3.Not(term))
+        if r == z3.unsat:
+            out.append(Result(rid, "invariant.vacuity", Verdict.VIOLATED, loc,
+                              f"invariant {inv.id} is always true, whatever the controller "
+                              "does (a tautology over the input domains)", severity="warning"))
+        elif r == z3.sat:
+            out.append(Result(rid, "invariant.vacuity", Verdict.PROVED, loc,
+                              f"invariant {inv.id} constrains the controller (it is not a "
+                              "tautology and its states are reachable)", severity="warning"))
+        else:
+            out.append(Result(rid, "invariant.vacuity", Verdict.UNKNOWN, loc,
+                              f"solver: {s.reason_unknown()}", severity="warning"))
+    return out
