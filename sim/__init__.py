@@ -19,10 +19,16 @@ Closed loop
     :func:`run` -> :class:`Outcome` (``kind`` in :data:`OUTCOME_KINDS`,
     ``metrics`` a :class:`FinalMetrics`, ``to_json()``),
     :func:`paper_acceptance`, :class:`ScriptedController`,
-    :func:`load_commands`.
+    :func:`load_commands`; interactive keyboard driving in
+    :mod:`sim.keyboard` (``KeyboardController``, ``drive_interactive``; curses,
+    imported on demand).
 Collision
-    :class:`CollisionChecker`, :func:`swept_polygon` and the batch helpers in
-    :mod:`sim.collision`.
+    :class:`CollisionChecker` (``check_step``: exact to 0.05 mm, no
+    tunnelling), :func:`swept_polygon` and the batch helpers in
+    :mod:`sim.collision` (``footprint_polygons``, ``swept_polygons_np``,
+    ``step_reach_np``, ``intersects_matrix``, ``clearance_matrix``); batch
+    kinematics ``step_arc_np`` / ``step_euler_np``; batch beams
+    :func:`sim.sensors.beam_ranges_np`.
 Plots
     :func:`sim.plot.plot_trajectory`, :func:`sim.plot.plot_sensors` (imported
     lazily: matplotlib is only loaded when you call them).

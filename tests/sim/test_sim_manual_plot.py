@@ -99,3 +99,39 @@ def test_import_sim_loads_no_matplotlib() -> None:
 
     code = "import sys, sim; assert 'matplotlib' not in sys.modules, 'matplotlib imported'"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_keyboard_controller_with_fake_keys(paper_world: World) -> None:
+    import curses
+
+    from sim.keyboard import KeyboardController
+
+    script = {0.0: [curses.KEY_UP, curses.KEY_UP, curses.KEY_LEFT], 1.0: [ord(" ")],
+              1.5: [ord("p")]}
+    pending: list[int] = []
+    clock = {"t": 0.0}
+
+    def getch() -> int:
+        return pending.pop(0) if pending else -1
+
+    def on_tick(readings: object, t: float, cmd: object) -> None:
+        clock["t"] = t
+
+    class Keys(KeyboardController):
+        def step(self, readings, t):  # type: ignore[no-untyped-def]
+            for tk, keys in script.items():
+                if abs(t - tk) < 1e-9:
+                    pending.extend(keys)
+            return super().step(readings, t)
+
+    c = Keys(getch, on_tick=on_tick)
+    out = run(c, paper_world, noise=False)
+    assert out.kind == "parked" and out.time_s == pytest.approx(1.5)
+    assert out.trace is not None
+    assert out.trace.cmd_speed[0] == 50.0
+    assert out.trace.cmd_steer[0] == pytest.approx(math.radians(5))
+    assert "finish" == out.last_transition
+    quit_keys = [ord("q")]
+    out = run(KeyboardController(lambda: quit_keys.pop() if quit_keys else -1), paper_world)
+    assert out.kind == "controller_error" and out.error is not None
+    assert "aborted by user" in out.error
