@@ -194,7 +194,9 @@ def parse_fault(spec: str) -> tuple[Fault, ...]:
     kind = kind_txt.strip().lower()
     kind = _ALIASES.get(kind, kind)
     if kind not in KINDS:
-        raise FaultSpecError(spec, f"unknown fault kind {kind_txt.strip()!r} (one of {KINDS})")
+        raise FaultSpecError(
+            spec, f"unknown fault kind {kind_txt.strip()!r} (one of {', '.join(KINDS)})"
+        )
     t0, t1 = 0.0, math.inf
     if window is not None:
         m = re.match(rf"^\s*({_UNUM}s?)?\s*(?:-\s*({_UNUM}s?)?)?\s*$", window)
