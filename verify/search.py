@@ -1,0 +1,629 @@
+"""Counterexample search: attack a rule table in the closed loop.
+
+Three methods explore the same :class:`~verify.search_space.SearchSpace` for a
+run that violates one of the table's properties
+(:mod:`verify.search_props`), counting simulations:
+
+``hypothesis`` (default)
+    Hypothesis strategies over the space, ``target()`` on the clearance and the
+    robustness of the selected properties, then Hypothesis' shrinking to a
+    minimal counterexample (simple values: offsets 0, no noise, no faults, the
+    low end of ``d`` and ``p``). Shrinking keeps the property first violated.
+``random``
+    Uniform sampling of the space with a seeded ``numpy.random.Generator``
+    (baseline; no shrinking).
+``guided``
+    ``scipy.optimize.differential_evolution`` minimising the robustness over
+    the unit cube of the space, restarted with new seeds until the budget is
+    spent (no shrinking).
+
+Every method is deterministic for a given ``seed``; the Hypothesis example
+database is off unless a directory is given (``db``), so two runs with the same
+arguments run the same simulations. The budget is a number of simulations of
+the search phase (``budget``) and/or wall seconds (``time_s``, covering
+shrinking too); shrinking has its own budget in simulations
+(``shrink_budget``). Simulations are cached by their replay command, so a
+scenario shrinking revisits is not simulated (nor counted) twice.
+
+The result (:class:`SearchResult`) carries the counterexample as the exact
+``baliza sim`` command that replays it; :func:`replay` re-runs it and
+:func:`counterexample_report` describes it (rules fired with times, the state
+at impact, the colliding shapes, clearances).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rules.model import Table
+from sim import Outcome
+from verify.closedloop import Scenario, build_world, simulate
+from verify.search_props import PROPERTIES, Judgement, PropertyJudge, Violation
+from verify.search_space import SearchSpace
+
+METHODS: tuple[str, ...] = ("hypothesis", "random", "guided")
+
+
+class _Stop(BaseException):
+    """The budget is spent (a BaseException, so Hypothesis does not treat it as a failure)."""
+
+
+class _Found(Exception):
+    """A counterexample (raised inside the Hypothesis test function)."""
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One simulated point."""
+
+    values: Mapping[str, Any]
+    scenario: Scenario
+    outcome: Outcome
+    judgement: Judgement
+    index: int  # 1-based simulation count when it ran
+
+
+@dataclass(frozen=True)
+class Counterexample:
+    """A run violating a property, with everything needed to replay it.
+
+    Attributes
+    ----------
+    property : str
+        The violated property (:data:`verify.search_props.PROPERTIES`).
+    message : str
+        What went wrong.
+    values : mapping
+        The point of the search space.
+    scenario : Scenario
+    outcome : Outcome
+        The outcome the search observed (recorded trace).
+    replay : str
+        The exact ``baliza sim`` command.
+    found_at : int
+        Simulations run when the first counterexample (before shrinking) was seen.
+    shrunk : bool
+        Whether it was shrunk.
+    """
+
+    property: str
+    message: str
+    values: Mapping[str, Any]
+    scenario: Scenario
+    outcome: Outcome
+    replay: str
+    found_at: int
+    shrunk: bool
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-ready dict: values, replay command, outcome, report."""
+        return {
+            "property": self.property,
+            "message": self.message,
+            "values": {k: (list(v) if isinstance(v, tuple) else v)
+                       for k, v in self.values.items()},
+            "scenario": scenario_json(self.scenario),
+            "replay": self.replay,
+            "found_at": self.found_at,
+            "shrunk": self.shrunk,
+            "outcome": self.outcome.to_json(),
+        }
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """What a search did and found.
+
+    Attributes
+    ----------
+    method : str
+    properties : tuple of str
+        The properties attacked.
+    space : SearchSpace
+    examples : int
+        Simulations run (search and shrinking).
+    search_examples, shrink_examples : int
+        Simulations of the search phase and of shrinking.
+    seconds : float
+        Wall time.
+    seed : int
+    budget, time_s : int or None, float or None
+        The limits given.
+    counterexample : Counterexample or None
+    stopped_by : str
+        ``"found"``, ``"budget"``, ``"time"`` or ``"exhausted"`` (the method
+        ended on its own).
+    rules : str
+        The rule file or table name, as given (replay commands use it).
+    """
+
+    method: str
+    properties: tuple[str, ...]
+    space: SearchSpace
+    examples: int
+    search_examples: int
+    shrink_examples: int
+    seconds: float
+    seed: int
+    budget: int | None
+    time_s: float | None
+    counterexample: Counterexample | None
+    stopped_by: str
+    rules: str
+    dt: float = 0.02
+    t_max: float = 120.0
+    cache_hits: int = 0
+    outcomes: Mapping[str, int] = field(default_factory=dict)
+
+    @property
+    def found(self) -> bool:
+        return self.counterexample is not None
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``--json`` document."""
+        return {
+            "rules": self.rules,
+            "method": self.method,
+            "property": list(self.properties),
+            "space": self.space.to_json(),
+            "examples": self.examples,
+            "search_examples": self.search_examples,
+            "shrink_examples": self.shrink_examples,
+            "seconds": round(self.seconds, 3),
+            "seed": self.seed,
+            "budget": self.budget,
+            "time_s": self.time_s,
+            "dt": self.dt,
+            "t_max": self.t_max,
+            "stopped_by": self.stopped_by,
+            "outcomes": dict(self.outcomes),
+            "counterexample": None if self.counterexample is None
+            else self.counterexample.to_json(),
+        }
+
+
+def scenario_json(sc: Scenario) -> dict[str, Any]:
+    """A :class:`Scenario` as plain data."""
+    return {"d": sc.d, "p": sc.p, "noise": sc.noise, "seed": sc.seed, "faults": list(sc.faults),
+            "world": {k: (list(v) if isinstance(v, tuple) else v) for k, v in sc.world.items()},
+            "dt": sc.dt, "t_max": sc.t_max}
+
+
+class Runner:
+    """Simulates points of a space against a table, with a cache and the budgets.
+
+    Parameters
+    ----------
+    table : Table
+    rules : str
+        Name of the rule file as given (for replay commands and cache keys).
+    space : SearchSpace
+    properties : sequence of str
+    budget, time_s, shrink_budget : limits (see :func:`search`)
+    judge : PropertyJudge
+    dt, t_max : float
+        Simulation parameters (the same for the search and the replay).
+    """
+
+    def __init__(self, table: Table, rules: str, space: SearchSpace,
+                 properties: Sequence[str], *, budget: int | None, time_s: float | None,
+                 shrink_budget: int, judge: PropertyJudge, dt: float, t_max: float,
+                 on_eval: Callable[[Evaluation], None] | None = None) -> None:
+        self.table, self.rules, self.space = table, rules, space
+        self.properties = tuple(properties)
+        self.budget, self.time_s, self.shrink_budget = budget, time_s, shrink_budget
+        self.judge, self.dt, self.t_max = judge, dt, t_max
+        self.cache: dict[str, Evaluation] = {}
+        self.sims = self.search_sims = self.shrink_sims = self.hits = 0
+        self.shrinking = False
+        self.stopped_by = "exhausted"
+        self.first: Evaluation | None = None
+        self.on_eval = on_eval
+        self.outcomes: dict[str, int] = {}
+        self.t0 = time.perf_counter()
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def _check_limits(self) -> None:
+        if self.time_s is not None and self.elapsed() >= self.time_s:
+            self.stopped_by = "time"
+            raise _Stop
+        if self.shrinking:
+            if self.shrink_sims >= self.shrink_budget:
+                self.stopped_by = "found"
+                raise _Stop
+        elif self.budget is not None and self.search_sims >= self.budget:
+            self.stopped_by = "budget"
+            raise _Stop
+
+    def evaluate(self, values: Mapping[str, Any]) -> Evaluation:
+        """Simulate (or recall) one point; raises ``_Stop`` past a limit."""
+        sc = self.space.scenario(values, dt=self.dt, t_max=self.t_max)
+        key = sc.replay_command(self.rules)
+        hit = self.cache.get(key)
+        if hit is not None:
+            self.hits += 1
+            return hit
+        self._check_limits()
+        outcome = simulate(self.table, sc, record=False)
+        self.sims += 1
+        if self.shrinking:
+            self.shrink_sims += 1
+        else:
+            self.search_sims += 1
+        self.outcomes[outcome.kind] = self.outcomes.get(outcome.kind, 0) + 1
+        ev = Evaluation(dict(values), sc, outcome, self.judge.judge(sc, outcome), self.sims)
+        self.cache[key] = ev
+        if self.on_eval is not None:
+            self.on_eval(ev)
+        return ev
+
+    def violation(self, ev: Evaluation) -> Violation | None:
+        return ev.judgement.violated(self.properties)
+
+    def note_found(self, ev: Evaluation) -> None:
+        if self.first is None:
+            self.first = ev
+            self.shrinking = True
+
+
+# -- methods -------------------------------------------------------------------------
+
+
+def _db_key(rules: str, table: Table, space: SearchSpace, properties: Sequence[str]) -> bytes:
+    blob = json.dumps({"table": table.id, "rules": Path(rules).name, "space": space.to_json(),
+                       "properties": sorted(properties)}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).digest()
+
+
+def _run_hypothesis(runner: Runner, seed: int, db: str | None) -> Evaluation | None:
+    from hypothesis import HealthCheck, Phase, Verbosity, given, settings, target
+    from hypothesis import seed as hseed
+    from hypothesis.database import DirectoryBasedExampleDatabase
+
+    locked: list[str] = []
+    best: list[Evaluation] = []
+    props = runner.properties
+    use_clearance = "no-collision" in props
+    # Hypothesis counts test cases, not simulations (a case can map to a point seen
+    # before): let it generate more cases and stop it at the simulation budget.
+    max_examples = 10 * runner.budget if runner.budget is not None else 10**8
+
+    @settings(
+        database=DirectoryBasedExampleDatabase(db) if db else None,
+        max_examples=max(1, max_examples),
+        deadline=None,
+        derandomize=False,
+        phases=(Phase.explicit, Phase.reuse, Phase.generate, Phase.target, Phase.shrink),
+        suppress_health_check=list(HealthCheck),
+        verbosity=Verbosity.quiet,
+        report_multiple_bugs=False,
+    )
+    @given(runner.space.strategy())
+    def probe(values: dict[str, Any]) -> None:
+        ev = runner.evaluate(values)
+        j = ev.judgement
+        if use_clearance:
+            target(-min(j.clearance, 1e6), label="negative clearance [mm]")
+        score = j.score(props)
+        if math.isfinite(score):
+            target(-score, label="negative robustness")
+        v = runner.violation(ev)
+        if v is None:
+            return
+        if not locked:
+            locked.append(v.property)
+        if locked[0] in {x.property for x in j.violations}:
+            best[:] = [ev]
+            runner.note_found(ev)
+            raise _Found(v.property)
+
+    test = hseed(seed)(probe)
+    test._hypothesis_internal_database_key = _db_key(
+        runner.rules, runner.table, runner.space, props)
+    try:
+        test()
+    except _Found:
+        runner.stopped_by = "found"
+    except _Stop:
+        pass
+    return best[0] if best else None
+
+
+def _run_random(runner: Runner, seed: int) -> Evaluation | None:
+    rng = np.random.default_rng(seed)
+    n = runner.space.n_unit
+    try:
+        while True:
+            values = runner.space.decode(rng.random(n).tolist())
+            ev = runner.evaluate(values)
+            if runner.violation(ev) is not None:
+                runner.note_found(ev)
+                runner.stopped_by = "found"
+                return ev
+            if n == 0:
+                runner.stopped_by = "exhausted"
+                return None
+    except _Stop:
+        return None
+
+
+class _GuidedFound(Exception):
+    pass
+
+
+def _run_guided(runner: Runner, seed: int, popsize: int = 5) -> Evaluation | None:
+    from scipy.optimize import differential_evolution
+
+    n = runner.space.n_unit
+    props = runner.properties
+    found: list[Evaluation] = []
+
+    def objective(u: np.ndarray) -> float:
+        ev = runner.evaluate(runner.space.decode(u.tolist()))
+        if runner.violation(ev) is not None:
+            found.append(ev)
+            raise _GuidedFound
+        score = ev.judgement.score(props)
+        return score if math.isfinite(score) else 1e3
+
+    if n == 0:
+        try:
+            objective(np.zeros(0))
+        except _GuidedFound:
+            runner.note_found(found[0])
+            runner.stopped_by = "found"
+            return found[0]
+        except _Stop:
+            return None
+        return None
+    restart = 0
+    try:
+        while True:
+            differential_evolution(
+                objective, bounds=[(0.0, 1.0)] * n, seed=seed + 7919 * restart,
+                popsize=popsize, maxiter=1000, tol=1e-6, atol=1e-9, polish=False,
+                init="latinhypercube", updating="immediate", mutation=(0.5, 1.0),
+                recombination=0.7,
+            )
+            restart += 1
+    except _GuidedFound:
+        runner.note_found(found[0])
+        runner.stopped_by = "found"
+        return found[0]
+    except _Stop:
+        return None
+
+
+def search(
+    table: Table,
+    rules: str,
+    space: SearchSpace,
+    *,
+    method: str = "hypothesis",
+    properties: Sequence[str] = PROPERTIES,
+    budget: int | None = 100,
+    time_s: float | None = None,
+    seed: int = 0,
+    db: str | None = None,
+    shrink_budget: int = 100,
+    refusal_margin: float | None = None,
+    dt: float = 0.02,
+    t_max: float = 120.0,
+    on_eval: Callable[[Evaluation], None] | None = None,
+) -> SearchResult:
+    """Search ``space`` for a run of ``table`` violating one of ``properties``.
+
+    Parameters
+    ----------
+    table : Table
+        The loaded rule table.
+    rules : str
+        How the user named it (file path or bundled name), used in replay commands.
+    space : SearchSpace
+    method : {"hypothesis", "random", "guided"}
+    properties : sequence of str
+        Subset of :data:`~verify.search_props.PROPERTIES`.
+    budget : int or None
+        Simulations of the search phase at most (``None``: unlimited; then give ``time_s``).
+    time_s : float or None
+        Wall-time limit [s] of the whole search, shrinking included.
+    seed : int
+        Seed of the method's randomness (Hypothesis' ``@seed``, numpy, scipy).
+    db : str or None
+        Hypothesis example-database directory (``None``: no database).
+    shrink_budget : int
+        Simulations of the shrinking phase at most (hypothesis only).
+    refusal_margin : float or None
+        Margin of ``refusal-sound`` [mm] (default: see :mod:`verify.search_props`).
+    dt, t_max : float
+        Simulator step and time limit [s] (the replay command carries them).
+    on_eval : callable, optional
+        Called with every new :class:`Evaluation` (progress, benchmarks).
+
+    Returns
+    -------
+    SearchResult
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; one of {', '.join(METHODS)}")
+    unknown = [p for p in properties if p not in PROPERTIES]
+    if unknown or not properties:
+        raise ValueError(f"unknown property {unknown[0] if unknown else ''!r}; "
+                         f"one of {', '.join(PROPERTIES)}")
+    if budget is None and time_s is None:
+        raise ValueError("give a budget (simulations) or a time limit (seconds)")
+    if budget is not None and budget < 1:
+        raise ValueError("the budget must be at least 1 simulation")
+    judge = PropertyJudge(table, refusal_margin)
+    runner = Runner(table, rules, space, properties, budget=budget, time_s=time_s,
+                    shrink_budget=shrink_budget, judge=judge, dt=dt, t_max=t_max,
+                    on_eval=on_eval)
+    if method == "hypothesis":
+        best = _run_hypothesis(runner, seed, db)
+    elif method == "random":
+        best = _run_random(runner, seed)
+    else:
+        best = _run_guided(runner, seed)
+    cex = None
+    if best is not None:
+        assert runner.first is not None
+        primary = runner.violation(runner.first)
+        assert primary is not None
+        v = next((x for x in best.judgement.violations if x.property == primary.property),
+                 primary)
+        recorded = simulate(table, best.scenario, record=True)
+        if recorded.final_pose != best.outcome.final_pose:  # pragma: no cover - determinism
+            raise RuntimeError("the recorded re-run differs from the search run: "
+                               "the simulation is not deterministic")
+        cex = Counterexample(v.property, v.message, space.searched(best.values),
+                             best.scenario, recorded, best.scenario.replay_command(rules),
+                             runner.first.index, best is not runner.first)
+    stopped = runner.stopped_by if cex is None else "found"
+    return SearchResult(method, tuple(properties), space, runner.sims, runner.search_sims,
+                        runner.shrink_sims, runner.elapsed(), seed, budget, time_s, cex,
+                        stopped, rules, dt, t_max, runner.hits, dict(runner.outcomes))
+
+
+# -- replay and report --------------------------------------------------------------
+
+
+def replay(table: Table, cex: Counterexample) -> Outcome:
+    """Re-run a counterexample's scenario (recorded)."""
+    return simulate(table, cex.scenario, record=True)
+
+
+def fired_rules(outcome: Outcome) -> list[dict[str, Any]]:
+    """The transitions fired, in order: ``[{"t": s, "rule": id, "state": after}]``."""
+    tr = outcome.trace
+    if tr is None:
+        return []
+    out = []
+    prev = tr.state[0] if tr.state else "?"
+    for i, tid in enumerate(tr.transition):
+        if tid:
+            out.append({"t": float(tr.t[i]), "rule": tid, "from": prev, "to": tr.state[i]})
+        prev = tr.state[i]
+    return out
+
+
+def counterexample_report(table: Table, cex: Counterexample) -> dict[str, Any]:
+    """Everything a reviewer needs about a counterexample (plain data).
+
+    Keys: ``property, message, values, replay, rules_fired, final_pose,
+    impact`` (state, pose, obstacle, contact point, the two shapes as WKT) or
+    ``None``, ``min_clearance_mm, acceptance``.
+    """
+    out = cex.outcome
+    data = out.to_json()
+    impact = None
+    if out.collision is not None:
+        from verify.closedloop import vehicle_of
+
+        c = out.collision
+        world = build_world(table, cex.scenario)
+        veh = vehicle_of(table)
+        obstacle = world.obstacle(c.obstacle)
+        impact = {
+            "t": c.t,
+            "state": c.state,
+            "last_transition": c.last_transition,
+            "pose": {"x_mm": c.pose.x, "y_mm": c.pose.y, "heading_deg": math.degrees(c.pose.phi)},
+            "obstacle": c.obstacle,
+            "point_mm": list(c.point),
+            "vehicle_shape": veh.footprint(c.pose).wkt,
+            "obstacle_shape": obstacle.polygon.wkt,
+        }
+    return {
+        "property": cex.property,
+        "message": cex.message,
+        "values": cex.to_json()["values"],
+        "replay": cex.replay,
+        "outcome": out.kind,
+        "rules_fired": fired_rules(out),
+        "final_pose": data["final_pose"],
+        "impact": impact,
+        "min_clearance_mm": data["min_clearance_mm"],
+        "acceptance": data["acceptance"],
+        "final": data["final"],
+    }
+
+
+def plot_counterexample(table: Table, cex: Counterexample, path: str) -> Path:
+    """The trajectory figure of a counterexample (``sim.plot``)."""
+    from sim import plot
+
+    world = build_world(table, cex.scenario)
+    return Path(plot.plot_trajectory(cex.outcome, world, path,
+                                     title=f"{table.id}: {cex.property} -- {cex.message}"))
+
+
+def format_result(result: SearchResult, table: Table) -> str:
+    """Human-readable summary of a search (the CLI's text output)."""
+    lines = [f"search {result.rules} ({table.id}) by {result.method}, seed {result.seed}: "
+             f"{result.examples} simulations ({result.search_examples} searching, "
+             f"{result.shrink_examples} shrinking) in {result.seconds:.1f} s",
+             f"space:      {result.space.describe()}",
+             f"properties: {', '.join(result.properties)}",
+             "outcomes:   " + ", ".join(f"{k} {v}" for k, v in sorted(result.outcomes.items()))]
+    cex = result.counterexample
+    if cex is None:
+        limit = {"budget": f"the budget of {result.budget} simulations",
+                 "time": f"the time limit of {result.time_s} s",
+                 "exhausted": "the method's own end"}.get(result.stopped_by, result.stopped_by)
+        lines.append(f"no counterexample found (stopped by {limit})")
+        return "\n".join(lines)
+    rep = counterexample_report(table, cex)
+    lines.append(f"COUNTEREXAMPLE: {cex.property} violated: {cex.message}")
+    lines.append(f"  found after {cex.found_at} simulations"
+                 + (", shrunk" if cex.shrunk else ", not shrunk"))
+    vals = ", ".join(f"{k}={_fmt(v)}" for k, v in cex.values.items())
+    lines.append(f"  values:  {vals}")
+    lines.append("  rules fired:")
+    for r in rep["rules_fired"]:
+        lines.append(f"    {r['t']:8.2f} s  {r['rule']:<16} {r['from']} -> {r['to']}")
+    imp = rep["impact"]
+    if imp is not None:
+        lines.append(f"  impact:  t = {imp['t']:.3f} s in state {imp['state']} (after "
+                     f"{imp['last_transition']}), pose x = {imp['pose']['x_mm']:.1f} mm, "
+                     f"y = {imp['pose']['y_mm']:.1f} mm, heading "
+                     f"{imp['pose']['heading_deg']:.2f} deg")
+        lines.append(f"  contact: vehicle with {imp['obstacle']} at ({imp['point_mm'][0]:.1f}, "
+                     f"{imp['point_mm'][1]:.1f}) mm")
+        lines.append(f"    vehicle  {imp['vehicle_shape']}")
+        lines.append(f"    obstacle {imp['obstacle_shape']}")
+    fp = rep["final_pose"]
+    lines.append(f"  final pose: x = {fp['x_mm']!r} mm, y = {fp['y_mm']!r} mm, heading "
+                 f"{fp['heading_deg']!r} deg")
+    clear = rep["min_clearance_mm"]
+    lines.append("  clearance: " + ", ".join(
+        f"{k} {v:.1f} mm" if v is not None else f"{k} n/a" for k, v in clear.items()))
+    acc = rep["acceptance"]
+    if acc["criteria"]:
+        lines.append("  acceptance: " + ", ".join(f"{k} {'ok' if v else 'FAIL'}"
+                                                  for k, v in acc["criteria"].items()))
+    lines.append(f"  replay:  {cex.replay}")
+    return "\n".join(lines)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, tuple):
+        return "[" + "; ".join(str(x) for x in v) + "]"
+    return str(v)
+
+
+__all__ = ["METHODS", "Counterexample", "Evaluation", "Runner", "SearchResult",
+           "counterexample_report", "fired_rules", "format_result", "plot_counterexample",
+           "replay", "scenario_json", "search"]
