@@ -34,7 +34,7 @@ from .errors import ExprError, Loc, did_you_mean
 
 MAX_LENGTH = 400
 MAX_PAREN_DEPTH = 16
-MAX_DEPTH = 24
+MAX_DEPTH = 64
 MAX_NODES = 200
 MAX_EXPONENT = 8
 

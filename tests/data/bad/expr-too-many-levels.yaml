@@ -1,8 +1,8 @@
-# expect: 5:35: params.d_min: expression nested too deeply (more than 24 levels)
+# expect: 5:75: params.d_min: expression nested too deeply (more than 64 levels)
 table: mini
 vehicle: {W: 260, L: 480, l: 335, b: 65, theta_max: 30 deg}
 params:
-  d_min: ------------------------------W
+  d_min: ----------------------------------------------------------------------W
 inputs:
   SF1: {range: [20, 4000], unit: mm}
 registers: {p: 0}
