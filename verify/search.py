@@ -328,7 +328,14 @@ def _run_hypothesis(runner: Runner, seed: int, db: str | None) -> Evaluation | N
             runner.note_found(ev)
             raise _Found(v.property)
 
-    test = hseed(seed)(probe)
+    if db:
+        # ``@seed`` (like ``derandomize``) switches the database off; with --db the
+        # seed is set the way ``@seed`` sets it, keeping the database (``find`` also
+        # sets the key attribute below).
+        test = probe
+        test._hypothesis_internal_use_seed = seed
+    else:
+        test = hseed(seed)(probe)
     test._hypothesis_internal_database_key = _db_key(
         runner.rules, runner.table, runner.space, props)
     try:

@@ -23,8 +23,11 @@ The geometry of ``refusal-sound``: the S-shaped path of Eq. 5 at the table's
 own ``R_min`` from the lateral distance ``h = W + d`` has length
 ``p_S(d) = sqrt(4 R_min h - h**2)`` (``2 R_min`` when ``h >= 2 R_min``); no
 two-arc S with radii ``>= R_min`` from the start point I of the paper fits a
-shorter gap. If :func:`verify.geometry.feasibility_boundary` exists it is used
-instead (see :func:`needed_gap`). The margin defaults to the table's safety
+shorter gap. This is the ``p*(d)`` that
+:func:`verify.geometry.feasibility_boundary` computes for the faithful ``paper``
+table (binding: the start guard); that function is not called here because its
+``p*`` is defined by the table's own start guard (circular for judging the
+guard's refusals) and it costs seconds per call. The margin defaults to the table's safety
 distance ``s`` (``0.1 L`` if the table has none) plus 30 mm of sensing
 tolerance (the gap is measured by odometry between two 10 Hz laser scans at
 ``v_search``: up to one scan interval at each end). ``d_eff`` and ``p_eff`` are
@@ -139,15 +142,6 @@ class PropertyJudge:
 
     def needed_gap(self, d: float) -> float:
         """Shortest gap [mm] the S of Eq. 5 at ``R_min`` fits from lateral distance ``d``."""
-        try:  # the geometry module, when it exists, is the reference
-            from verify.geometry import feasibility_boundary
-        except ImportError:
-            feasibility_boundary = None
-        if feasibility_boundary is not None:
-            try:
-                return float(feasibility_boundary(self.table, d))
-            except TypeError:
-                pass
         h = self.W + d
         if h >= 2 * self.R_min:
             return 2 * self.R_min
