@@ -1,0 +1,887 @@
+"""The vectorised closed loop: many independent worlds and vehicles ("lanes") at once.
+
+:func:`run_batch` is :func:`sim.loop.run` for ``N`` lanes in lock step, with
+numpy across lanes. Every lane has its own world (obstacles, start pose, end
+of road), its own random stream, its own controller lane; all share the
+vehicle, the step ``dt`` and the sensor models. Per step, in the order of
+:func:`sim.loop.run` (the controller ticks every step):
+
+1. read the sensors (held laser ranges, compass, odometer) and step the batch
+   controller; a failed lane ends as ``controller_error``, a finished one as
+   ``parked``;
+2. lanes at their step limit end as ``timeout``;
+3. apply the actuator limits and move (:func:`sim.vehicle.step_arc_np` or
+   :func:`sim.vehicle.step_euler_np`);
+4. collision check without tunnelling (below); a hit ends the lane as
+   ``collision`` at the contact time;
+5. odometer, laser scans at the scanner rate (hold in between), clearances;
+6. lanes whose reference passed ``x_end`` end as ``refused``.
+
+Finished lanes are retired by compaction, so the arrays only hold running lanes.
+
+Collision check (same verdicts as :class:`sim.collision.CollisionChecker`)
+---------------------------------------------------------------------------
+Tier 1 bounds every (lane, obstacle) clearance from below by the distance of
+the axis-aligned boxes around the footprint and the obstacle. A pair whose
+bound exceeds the step's ``reach`` (an upper bound on the path length of any
+body point during the step: ``|ds| + r_max |dphi|``) plus the band below
+cannot meet: no tunnelling, whatever the obstacle's thickness. Tier 2
+computes the exact footprint-to-polygon distance at both ends of the step
+(vertex-to-edge distances, separating axes for overlap) for the remaining
+pairs: an overlap at the end of the step is a certain contact; if
+``max(d0, d1) - reach > band`` no body point came within ``band`` of the
+obstacle during the step, so the reference (which only reports contacts
+within its tolerance ``tol = 0.05 mm``; ``band = 2 tol``) reports none
+either. Everything else (a contact, or a close pass) is decided by the
+reference's own :meth:`~sim.collision.CollisionChecker.check_step` on that
+lane alone, which also gives the bisected contact time and point. The
+verdicts therefore equal the reference's whenever the poses do.
+
+Numerics
+--------
+The lanes use the vectorised functions of :mod:`sim` (``step_arc_np``, the
+ray-segment formula of :func:`sim.raycast.cast_rays`,
+:meth:`sim.sensors.LidarModel.measure`), which agree with the scalar
+reference to the last few bits (numpy's ``sinc``/``tan`` differ from
+``math``'s by an ulp). Quantisation is identical, so readings are identical
+unless a true range lies within ~1e-12 mm of a rounding boundary.
+
+Noise
+-----
+With ``noise=True`` each lane gets its own ``numpy.random.default_rng(seed)``
+and draws in the reference's order: 6 laser values per scan (beam order of
+the sensor config), then one compass value per controller tick. Because
+every running lane consumes the same number of draws per step, each lane's
+values are pre-drawn in blocks from its own generator, so a noisy lane sees
+exactly the numbers the reference run with the same seed sees. Not
+supported in the batch (use :func:`sim.loop.run`): faults, odometer slip
+noise (``slip_sigma > 0``) and controller rates other than every step.
+
+Example
+-------
+>>> from sim import World
+>>> from sim.batch import BatchWorld
+>>> bw = BatchWorld.from_worlds([World.paper(65.0, 900.0), World.paper(40.0, 800.0)])
+>>> bw.n, bw.seg_a.shape[1] >= 12
+(2, True)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol, cast
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+
+from .collision import CollisionChecker, Contact
+from .protocol import BEAMS
+from .sensors import BEAM_ANGLES, SensorConfig, scanner_mounts
+from .vehicle import (
+    Pose,
+    VehicleParams,
+    step_arc,
+    step_arc_np,
+    step_euler,
+    step_euler_np,
+    wrap_angle_np,
+)
+from .world import World
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+#: Outcome codes of :attr:`BatchResult.kind` (index into :data:`sim.loop.OUTCOME_KINDS`).
+PARKED, COLLISION, REFUSED, TIMEOUT, CONTROLLER_ERROR = 0, 1, 2, 3, 4
+KIND_NAMES: tuple[str, ...] = ("parked", "collision", "refused", "timeout", "controller_error")
+
+_FAR = 1e12  # padding coordinate [mm]: padded segments and obstacles are never met
+_TOL = 0.05  # the reference check_step tolerance [mm]
+_BAND = 2 * _TOL  # margin [mm] within which the reference decides
+
+
+# ------------------------------------------------------------------ geometry
+@dataclass(frozen=True)
+class BatchWorld:
+    """The worlds of ``n`` lanes packed into arrays (padded to common sizes).
+
+    Attributes
+    ----------
+    worlds : tuple of World
+        The source worlds (lane ``i`` is ``worlds[i]``).
+    seg_a, seg_e : ndarray, shape (n, M, 2)
+        Obstacle edges per lane: start point [mm] and edge vector ``c - a``
+        [mm], in the order of ``World.segments``; padding edges are
+        degenerate and far away.
+    poly : ndarray, shape (n, K, 4, 2)
+        Obstacle corners [mm] (closing vertex dropped); padding obstacles
+        are far away.
+    rect : ndarray, shape (n, K, 6)
+        Obstacles as rectangles ``(cx, cy, cos, sin, hx, hy)`` [mm].
+    box : ndarray, shape (n, K, 4)
+        Obstacle bounds ``xmin, ymin, xmax, ymax`` [mm].
+    n_obstacles : ndarray of int, shape (n,)
+        Real obstacles per lane.
+    start : ndarray, shape (n, 3)
+        Start poses ``x [mm], y [mm], phi [rad]``.
+    x_end : ndarray, shape (n,)
+        End of road for the reference [mm].
+    row_y, front_xmin, rear_xmax : ndarray, shape (n,)
+        Paper layout: parked-row centre y, front car's rearmost x, rear car's
+        foremost x [mm]; NaN without a layout or without that car.
+    """
+
+    worlds: tuple[World, ...]
+    seg_a: FloatArray
+    seg_e: FloatArray
+    poly: FloatArray
+    rect: FloatArray
+    box: FloatArray
+    n_obstacles: IntArray
+    start: FloatArray
+    x_end: FloatArray
+    row_y: FloatArray
+    front_xmin: FloatArray
+    rear_xmax: FloatArray
+
+    @property
+    def n(self) -> int:
+        """Number of lanes."""
+        return len(self.worlds)
+
+    @classmethod
+    def from_worlds(cls, worlds: Sequence[World]) -> BatchWorld:
+        """Pack ``worlds``.
+
+        Raises
+        ------
+        ValueError
+            If an obstacle is not a rectangle (the analytic collision tiers
+            need rectangles; run such worlds with :func:`sim.loop.run`).
+        """
+        worlds = tuple(worlds)
+        n = len(worlds)
+        segs = [w.segments for w in worlds]
+        m = max([s.count for s in segs] + [1])
+        seg_a = np.full((n, m, 2), _FAR)
+        seg_c = np.full((n, m, 2), _FAR)
+        polys: list[list[FloatArray]] = []
+        for i, (w, s) in enumerate(zip(worlds, segs, strict=True)):
+            seg_a[i, : s.count] = s.a
+            seg_c[i, : s.count] = s.c
+            verts = []
+            for o in w.obstacles:
+                g = o.polygon
+                vv = np.asarray(g.exterior.coords, dtype=float)[:-1] \
+                    if g.geom_type == "Polygon" and not len(g.interiors) else np.zeros((0, 2))
+                if _rect_of(vv) is None:
+                    raise ValueError(f"obstacle {o.name!r} is not a rectangle; "
+                                     "the batch loop needs rectangular obstacles")
+                verts.append(vv)
+            polys.append(verts)
+        k = max([len(p) for p in polys] + [1])
+        poly = np.full((n, k, 4, 2), _FAR)
+        poly[..., 1, 0] += 1.0
+        poly[..., 2, :] += 1.0
+        poly[..., 3, 1] += 1.0
+        n_obs = np.zeros(n, dtype=np.int64)
+        for i, verts in enumerate(polys):
+            n_obs[i] = len(verts)
+            for j, vv in enumerate(verts):
+                poly[i, j] = vv
+        rect = np.zeros((n, k, 6))
+        for i in range(n):
+            for j in range(k):
+                r = _rect_of(poly[i, j])
+                assert r is not None
+                rect[i, j] = r
+        box = np.concatenate([poly.min(axis=2), poly.max(axis=2)], axis=-1)
+        start = np.array([[w.start.x, w.start.y, w.start.phi] for w in worlds]).reshape(n, 3)
+        x_end = np.array([w.x_end for w in worlds], dtype=float)
+        row_y = np.full(n, np.nan)
+        front = np.full(n, np.nan)
+        rear = np.full(n, np.nan)
+        for i, w in enumerate(worlds):
+            lay = w.layout
+            if lay is None:
+                continue
+            row_y[i] = lay.row_y
+            names = w.names
+            if lay.front_name in names:
+                front[i] = float(shapely.bounds(w.obstacle(lay.front_name).polygon)[0])
+            if lay.rear_name in names:
+                rear[i] = float(shapely.bounds(w.obstacle(lay.rear_name).polygon)[2])
+        return cls(worlds, seg_a, seg_c - seg_a, poly, rect, box, n_obs, start, x_end, row_y,
+                   front, rear)
+
+    def take(self, idx: IntArray) -> BatchWorld:
+        """The lanes ``idx``."""
+        return BatchWorld(tuple(self.worlds[int(i)] for i in idx), self.seg_a[idx],
+                          self.seg_e[idx], self.poly[idx], self.rect[idx], self.box[idx],
+                          self.n_obstacles[idx], self.start[idx], self.x_end[idx],
+                          self.row_y[idx], self.front_xmin[idx], self.rear_xmax[idx])
+
+
+def cast_rays_lanes(origins: FloatArray, dirs: FloatArray, seg_a: FloatArray,
+                    seg_e: FloatArray) -> FloatArray:
+    """Per-lane :func:`sim.raycast.cast_rays`: the same formula, every lane its own edges.
+
+    Parameters
+    ----------
+    origins, dirs : ndarray, shape (n, R, 2)
+        Ray origins [mm] and unit directions.
+    seg_a, seg_e : ndarray, shape (n, M, 2)
+        Edge start points [mm] and edge vectors [mm].
+
+    Returns
+    -------
+    ndarray, shape (n, R)
+        Distance [mm] to the first edge hit, ``inf`` for none.
+    """
+    ux = dirs[..., 0][..., None]  # (n, R, 1)
+    uy = dirs[..., 1][..., None]
+    ex = seg_e[:, None, :, 0]  # (n, 1, M)
+    ey = seg_e[:, None, :, 1]
+    wx = seg_a[:, None, :, 0] - origins[..., 0][..., None]  # (n, R, M)
+    wy = seg_a[:, None, :, 1] - origins[..., 1][..., None]
+    denom = ux * ey - uy * ex
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (wx * ey - wy * ex) / denom
+        s = (wx * uy - wy * ux) / denom
+    ok = (denom != 0) & (t >= 0) & (s >= 0) & (s <= 1)
+    return np.asarray(np.where(ok, t, np.inf).min(axis=-1), dtype=float)
+
+
+def beam_geometry(vehicle: VehicleParams,
+                  names: tuple[str, ...] = BEAMS) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Mount offsets ``mx, my`` [mm] and vehicle-frame angles [rad] of the named beams."""
+    mounts = scanner_mounts(vehicle)
+    mx = np.array([mounts[BEAM_ANGLES[nm][0]][0] for nm in names], dtype=float)
+    my = np.array([mounts[BEAM_ANGLES[nm][0]][1] for nm in names], dtype=float)
+    ang = np.array([BEAM_ANGLES[nm][1] for nm in names], dtype=float)
+    return mx, my, ang
+
+
+def beam_ranges_lanes(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: VehicleParams,
+                      world: BatchWorld, names: tuple[str, ...] = BEAMS) -> FloatArray:
+    """True ranges [mm] of the named beams, every lane against its own world.
+
+    The per-lane counterpart of :func:`sim.sensors.beam_ranges_np` (same
+    formulas, so the same numbers as :func:`sim.sensors.true_ranges`).
+
+    Returns
+    -------
+    ndarray, shape (n, len(names))
+        ``inf`` where the beam hits nothing.
+    """
+    mx, my, ang = beam_geometry(vehicle, names)
+    c = np.cos(phi)[:, None]
+    s = np.sin(phi)[:, None]
+    ox = x[:, None] + c * mx - s * my
+    oy = y[:, None] + s * mx + c * my
+    a = phi[:, None] + ang
+    origins = np.stack([ox, oy], axis=-1)
+    dirs = np.stack([np.cos(a), np.sin(a)], axis=-1)
+    return cast_rays_lanes(origins, dirs, world.seg_a, world.seg_e)
+
+
+def footprint_boxes(x: FloatArray, y: FloatArray, phi: FloatArray,
+                    vehicle: VehicleParams) -> FloatArray:
+    """Axis-aligned bounds ``(n, 4)`` [mm] of the footprints (exact for a rectangle)."""
+    c, s = np.cos(phi), np.sin(phi)
+    off = vehicle.centre_offset
+    cx = x + c * off
+    cy = y + s * off
+    ac, as_ = np.abs(c), np.abs(s)
+    hx = ac * (vehicle.L / 2) + as_ * (vehicle.W / 2)
+    hy = as_ * (vehicle.L / 2) + ac * (vehicle.W / 2)
+    return np.stack([cx - hx, cy - hy, cx + hx, cy + hy], axis=-1)
+
+
+def box_distance(fb: FloatArray, ob: FloatArray) -> FloatArray:
+    """Distance [mm] between boxes ``fb (n, 4)`` and ``ob (n, K, 4)``: a clearance lower bound."""
+    gx = np.maximum(ob[..., 0] - fb[:, None, 2], fb[:, None, 0] - ob[..., 2])
+    gy = np.maximum(ob[..., 1] - fb[:, None, 3], fb[:, None, 1] - ob[..., 3])
+    gx = np.maximum(gx, 0.0)
+    gy = np.maximum(gy, 0.0)
+    return np.asarray(np.sqrt(gx * gx + gy * gy), dtype=float)
+
+
+def _rect_of(verts: FloatArray) -> FloatArray | None:
+    """``(cx, cy, cos, sin, hx, hy)`` of a rectangle given by 4 vertices, else ``None``."""
+    if verts.shape[0] != 4:
+        return None
+    e0 = verts[1] - verts[0]
+    e1 = verts[2] - verts[1]
+    n0, n1 = math.hypot(*e0), math.hypot(*e1)
+    if n0 == 0 or n1 == 0 or abs(float(e0 @ e1)) > 1e-9 * n0 * n1:
+        return None
+    if np.abs(verts[3] - verts[0] - e1).max() > 1e-9 * max(n0, n1):
+        return None
+    c, s = e0 / n0
+    centre = verts.mean(axis=0)
+    return np.array([centre[0], centre[1], c, s, n0 / 2, n1 / 2])
+
+
+def _min4(a: Sequence[FloatArray]) -> FloatArray:
+    return np.minimum(np.minimum(a[0], a[1]), np.minimum(a[2], a[3]))
+
+
+def _max4(a: Sequence[FloatArray]) -> FloatArray:
+    return np.maximum(np.maximum(a[0], a[1]), np.maximum(a[2], a[3]))
+
+
+def _one_way(corners: FloatArray, rect: FloatArray) -> tuple[FloatArray, BoolArray]:
+    """Smallest distance of ``corners (..., 4, 2)`` to ``rect (..., 6)`` and whether an axis
+    of ``rect`` separates them."""
+    cx, cy, c, s, hx, hy = (rect[..., j] for j in range(6))
+    qx = []
+    qy = []
+    for k in range(4):
+        dx = corners[..., k, 0] - cx
+        dy = corners[..., k, 1] - cy
+        qx.append(dx * c + dy * s)
+        qy.append(dy * c - dx * s)
+    d2 = []
+    for k in range(4):
+        ex = np.maximum(np.abs(qx[k]) - hx, 0.0)
+        ey = np.maximum(np.abs(qy[k]) - hy, 0.0)
+        d2.append(ex * ex + ey * ey)
+    sep = (_max4(qx) < -hx) | (_min4(qx) > hx) | (_max4(qy) < -hy) | (_min4(qy) > hy)
+    return _min4(d2), np.asarray(sep, dtype=bool)
+
+
+def rect_distance(ra: FloatArray, ca: FloatArray, rb: FloatArray, cb: FloatArray) -> FloatArray:
+    """Exact distance [mm] between rectangles; 0 when they meet (touching included).
+
+    Parameters
+    ----------
+    ra, rb : ndarray, shape (..., 6)
+        Rectangles ``(cx, cy, cos, sin, hx, hy)`` [mm].
+    ca, cb : ndarray, shape (..., 4, 2)
+        Their corners [mm].
+
+    Notes
+    -----
+    For disjoint convex polygons the nearest points include a vertex of one
+    of them, so the distance is the smallest corner-to-rectangle distance
+    both ways; overlap is decided by the four separating axes.
+    """
+    da, sa = _one_way(ca, rb)
+    db, sb = _one_way(cb, ra)
+    d = np.sqrt(np.minimum(da, db))
+    return np.asarray(np.where(sa | sb, d, 0.0), dtype=float)
+
+
+def footprint_rects(x: FloatArray, y: FloatArray, phi: FloatArray,
+                    vehicle: VehicleParams) -> tuple[FloatArray, FloatArray]:
+    """Footprints as rectangles ``(n, 6)`` and their corners ``(n, 4, 2)`` [mm]."""
+    c, s = np.cos(phi), np.sin(phi)
+    off = vehicle.centre_offset
+    rect = np.stack([x + c * off, y + s * off, c, s, np.full_like(x, vehicle.L / 2),
+                     np.full_like(x, vehicle.W / 2)], axis=-1)
+    return rect, _corners_cs(x, y, c, s, vehicle)
+
+
+def _corners_cs(x: FloatArray, y: FloatArray, c: FloatArray, s: FloatArray,
+                vehicle: VehicleParams) -> FloatArray:
+    hw = vehicle.W / 2
+    lx = np.array([-vehicle.b, vehicle.L - vehicle.b, vehicle.L - vehicle.b, -vehicle.b])
+    ly = np.array([-hw, -hw, hw, hw])
+    c2, s2 = c[..., None], s[..., None]
+    wx = x[..., None] + c2 * lx - s2 * ly
+    wy = y[..., None] + s2 * lx + c2 * ly
+    return np.stack([wx, wy], axis=-1)
+
+
+def footprint_corners(x: FloatArray, y: FloatArray, phi: FloatArray,
+                      vehicle: VehicleParams) -> FloatArray:
+    """Footprint corners ``(n, 4, 2)`` [mm] (as :meth:`VehicleParams.corners`)."""
+    return _corners_cs(x, y, np.cos(phi), np.sin(phi), vehicle)
+
+
+def pair_distances(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: VehicleParams,
+                   world: BatchWorld, li: IntArray, oi: IntArray) -> FloatArray:
+    """Exact distances [mm] of footprints ``li`` (poses given per pair) to obstacles ``oi``."""
+    ra, ca = footprint_rects(x, y, phi, vehicle)
+    return rect_distance(ra, ca, world.rect[li, oi], world.poly[li, oi])
+
+
+def clearances(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: VehicleParams,
+               world: BatchWorld) -> FloatArray:
+    """Exact footprint-to-obstacle distances ``(n, K)`` [mm] (``inf`` for padding)."""
+    ra, ca = footprint_rects(x, y, phi, vehicle)
+    d = rect_distance(ra[:, None], ca[:, None], world.rect, world.poly)
+    pad = np.arange(world.rect.shape[1])[None, :] >= world.n_obstacles[:, None]
+    return np.asarray(np.where(pad, np.inf, d), dtype=float)
+
+
+# ------------------------------------------------------------------ noise
+class _Presampled:
+    """Per-lane standard normals pre-drawn from each lane's own generator.
+
+    Duck-types the one ``Generator`` method the sensor models call,
+    ``standard_normal(shape)``, returning for a shape ``(n, k)`` (or ``(n,)``)
+    the next ``k`` (or 1) values of every lane's stream.
+    """
+
+    def __init__(self, seeds: Sequence[int | None], block: int = 512) -> None:
+        self.gens = [np.random.default_rng(s) for s in seeds]
+        self.block = block
+        self.buf = np.empty((len(self.gens), 0))
+        self.pos = 0
+
+    def _need(self, k: int) -> None:
+        if self.pos + k <= self.buf.shape[1]:
+            return
+        fresh = np.stack([g.standard_normal(self.block) for g in self.gens]) if self.gens \
+            else np.empty((0, self.block))
+        self.buf = np.concatenate([self.buf[:, self.pos:], fresh], axis=1)
+        self.pos = 0
+
+    def standard_normal(self, shape: Any = None) -> FloatArray:
+        shp = (shape,) if isinstance(shape, int) else tuple(shape)
+        k = 1 if len(shp) == 1 else int(np.prod(shp[1:]))
+        self._need(k)
+        out = self.buf[:, self.pos:self.pos + k]
+        self.pos += k
+        return np.asarray(out.reshape(shp), dtype=float)
+
+    def take(self, idx: IntArray) -> None:
+        self.gens = [self.gens[int(i)] for i in idx]
+        self.buf = self.buf[idx]
+
+
+# ------------------------------------------------------------------ controller protocol
+class BatchCommand(Protocol):
+    """What a batch controller answers per tick (arrays over its lanes)."""
+
+    @property
+    def speed(self) -> FloatArray:
+        """Commanded speed [mm/s]."""
+        ...
+
+    @property
+    def steer(self) -> FloatArray:
+        """Commanded steering [rad]."""
+        ...
+
+    @property
+    def fired(self) -> IntArray:
+        """Code of the transition fired, ``-1`` for none."""
+        ...
+
+    @property
+    def failed(self) -> BoolArray:
+        """Lanes whose tick failed (they end as ``controller_error``)."""
+        ...
+
+
+class BatchController(Protocol):
+    """What :func:`run_batch` needs of a batch controller.
+
+    For instance :class:`fsm.batch.KernelController`. States and transitions
+    are integer codes (names in ``state_names``); ``fired`` is ``-1`` where
+    no transition fired.
+    """
+
+    @property
+    def state_names(self) -> Sequence[str]:
+        """State names, indexed by state code."""
+        ...
+
+    def reset(self, n: int) -> None:
+        """Start ``n`` lanes in the initial state."""
+        ...
+
+    @property
+    def states(self) -> IntArray:
+        """Current state code of every lane."""
+        ...
+
+    @property
+    def finished(self) -> BoolArray:
+        """Lanes in a final state."""
+        ...
+
+    def step(self, readings: Mapping[str, Any], t: float) -> BatchCommand:
+        """One tick of every lane."""
+        ...
+
+    def take(self, idx: IntArray) -> None:
+        """Keep only the lanes ``idx`` (compaction)."""
+        ...
+
+
+# ------------------------------------------------------------------ result
+@dataclass
+class BatchResult:
+    """Per-lane results of :func:`run_batch` (arrays indexed by lane).
+
+    Attributes
+    ----------
+    kind : ndarray of int
+        Outcome code; ``KIND_NAMES[kind]`` is the :data:`sim.loop.OUTCOME_KINDS` name.
+    time_s : ndarray
+        Simulated time at the end [s] (contact time for a collision).
+    x, y, phi : ndarray
+        Final pose [mm, mm, rad] (at the contact for a collision).
+    state : ndarray of int
+        Controller state code at the end (the state the reference reports).
+    last_fired : ndarray of int
+        Last transition code fired (``-1`` none).
+    first_change_t : ndarray
+        Time of the first state change [s] (NaN if none).
+    ticks : ndarray of int
+        Steps simulated.
+    min_clearance : ndarray, shape (n, K)
+        Smallest footprint-to-obstacle distance per obstacle [mm] (``inf``
+        for padding obstacles).
+    contact_obstacle : ndarray of int
+        Index of the obstacle hit (``-1`` none); ``contact_point`` its point [mm].
+    collision_state, collision_last : ndarray of int
+        Controller state and last transition at the contact.
+    heading_error, lateral_offset, gap_front, gap_rear, centring_error : ndarray
+        Final-pose metrics as :func:`sim.metrics.final_metrics` [rad, mm].
+    reference_checks : int
+        How many lane-steps were decided by the reference collision check.
+    """
+
+    kind: IntArray
+    time_s: FloatArray
+    x: FloatArray
+    y: FloatArray
+    phi: FloatArray
+    state: IntArray
+    last_fired: IntArray
+    first_change_t: FloatArray
+    ticks: IntArray
+    min_clearance: FloatArray
+    contact_obstacle: IntArray
+    contact_point: FloatArray
+    collision_state: IntArray
+    collision_last: IntArray
+    heading_error: FloatArray = field(default_factory=lambda: np.zeros(0))
+    lateral_offset: FloatArray = field(default_factory=lambda: np.zeros(0))
+    gap_front: FloatArray = field(default_factory=lambda: np.zeros(0))
+    gap_rear: FloatArray = field(default_factory=lambda: np.zeros(0))
+    centring_error: FloatArray = field(default_factory=lambda: np.zeros(0))
+    reference_checks: int = 0
+
+    @property
+    def n(self) -> int:
+        """Number of lanes."""
+        return int(self.kind.shape[0])
+
+    def kinds(self) -> list[str]:
+        """Outcome names per lane."""
+        return [KIND_NAMES[int(k)] for k in self.kind]
+
+    @property
+    def maneuver_time_s(self) -> FloatArray:
+        """Time from the first state change to the end [s] (NaN if none)."""
+        return np.asarray(self.time_s - self.first_change_t, dtype=float)
+
+
+def empty_result(n: int, k: int) -> BatchResult:
+    """A result of ``n`` lanes and ``k`` obstacle columns with nothing filled in."""
+    return BatchResult(
+        kind=np.full(n, -1, dtype=np.int64), time_s=np.full(n, np.nan), x=np.full(n, np.nan),
+        y=np.full(n, np.nan), phi=np.full(n, np.nan), state=np.full(n, -1, dtype=np.int64),
+        last_fired=np.full(n, -1, dtype=np.int64), first_change_t=np.full(n, np.nan),
+        ticks=np.zeros(n, dtype=np.int64), min_clearance=np.full((n, k), np.inf),
+        contact_obstacle=np.full(n, -1, dtype=np.int64), contact_point=np.full((n, 2), np.nan),
+        collision_state=np.full(n, -1, dtype=np.int64),
+        collision_last=np.full(n, -1, dtype=np.int64),
+    )
+
+
+def final_metrics_lanes(res: BatchResult, world: BatchWorld, vehicle: VehicleParams) -> None:
+    """Fill the final-pose metrics of ``res`` (vectorised :func:`sim.metrics.final_metrics`)."""
+    res.heading_error = wrap_angle_np(res.phi)
+    off = vehicle.centre_offset
+    cy = res.y + np.sin(res.phi) * off + np.cos(res.phi) * 0.0
+    res.lateral_offset = np.asarray(cy - world.row_y, dtype=float)
+    corners = footprint_corners(res.x, res.y, res.phi, vehicle)
+    xmin = corners[..., 0].min(axis=1)
+    xmax = corners[..., 0].max(axis=1)
+    res.gap_front = np.asarray(world.front_xmin - xmax, dtype=float)
+    res.gap_rear = np.asarray(xmin - world.rear_xmax, dtype=float)
+    res.centring_error = (res.gap_front - res.gap_rear) / 2
+
+
+# ------------------------------------------------------------------ the loop
+def run_batch(
+    controller: BatchController,
+    worlds: Sequence[World] | BatchWorld,
+    *,
+    vehicle: VehicleParams | None = None,
+    dt: float = 0.02,
+    t_max: float | ArrayLike = 120.0,
+    noise: bool = False,
+    seeds: Sequence[int | None] | None = None,
+    sensors: SensorConfig | None = None,
+    integrator: Literal["arc", "euler"] = "arc",
+) -> BatchResult:
+    """Drive ``controller``'s lanes, lane ``i`` in ``worlds[i]``, until every lane has ended.
+
+    Parameters
+    ----------
+    controller : BatchController
+        It is ``reset(n)`` first.
+    worlds : sequence of World or BatchWorld
+        One world per lane (convex obstacles).
+    vehicle : VehicleParams, optional
+        The moving vehicle of every lane; default ``worlds[0].vehicle``.
+    dt : float
+        Simulator step [s], all lanes.
+    t_max : float or array_like
+        Time limit [s], scalar or per lane.
+    noise : bool
+        Sensor noise (Gaussian laser and compass noise) on.
+    seeds : sequence of int, optional
+        Seed per lane (default 0 for every lane), as ``sim.loop.run(seed=...)``.
+    sensors : SensorConfig, optional
+        Sensor models (default datasheet values).
+    integrator : {"arc", "euler"}
+
+    Returns
+    -------
+    BatchResult
+    """
+    bw = worlds if isinstance(worlds, BatchWorld) else BatchWorld.from_worlds(worlds)
+    n_all = bw.n
+    veh = vehicle if vehicle is not None else (bw.worlds[0].vehicle if n_all else
+                                               VehicleParams())
+    cfg = sensors if sensors is not None else SensorConfig()
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+    tmax = np.broadcast_to(np.asarray(t_max, dtype=float), (n_all,))
+    if not np.all(np.isfinite(tmax) & (tmax >= 0)):
+        raise ValueError("t_max must be finite and >= 0")
+    if noise and cfg.odometer.slip_sigma > 0:
+        raise ValueError("run_batch does not model odometer slip noise; use sim.loop.run")
+    step_np = step_arc_np if integrator == "arc" else step_euler_np
+    step_scalar = step_arc if integrator == "arc" else step_euler
+    k_obs = bw.poly.shape[1]
+    res = empty_result(n_all, k_obs)
+    if n_all == 0:
+        return res
+    lidar, compass, odo = cfg.lidar, cfg.compass, cfg.odometer
+    beams = cfg.beams
+    rng: _Presampled | None = None
+    if noise:
+        rng = _Presampled(list(seeds) if seeds is not None else [0] * n_all)
+    meas_rng = cast(np.random.Generator, rng) if rng is not None else None
+    scan_period = None if lidar.scan_rate_hz is None else 1.0 / lidar.scan_rate_hz
+    checkers: dict[int, CollisionChecker] = {}
+    r_max = math.hypot(max(veh.L - veh.b, veh.b), veh.W / 2)
+
+    # -- lane arrays (compacted as lanes end) -------------------------------
+    lane = np.arange(n_all, dtype=np.int64)
+    x = bw.start[:, 0].copy()
+    y = bw.start[:, 1].copy()
+    phi = bw.start[:, 2].copy()
+    s_meas = np.zeros(n_all)
+    n_steps = np.floor(tmax / dt + 1e-9).astype(np.int64)
+    steer_prev = np.full(n_all, np.nan)
+    first_change = np.full(n_all, np.nan)
+    last_fired = np.full(n_all, -1, dtype=np.int64)
+    controller.reset(n_all)
+    state = np.asarray(controller.states, dtype=np.int64).copy()
+    world = bw
+
+    # initial scan, clearances and start collisions
+    ranges = lidar.measure(beam_ranges_lanes(x, y, phi, veh, world, beams), meas_rng)
+    scan_index = 1
+    next_scan = scan_index * scan_period if scan_period is not None else 0.0
+    clear = clearances(x, y, phi, veh, world)
+    min_clear = clear.copy()
+    lower = clear.copy()  # a lower bound of the current clearance per (lane, obstacle)
+
+    def retire(mask: BoolArray, kind: int, t_end: FloatArray | float) -> None:
+        ids = lane[mask]
+        res.kind[ids] = kind
+        res.time_s[ids] = np.broadcast_to(np.asarray(t_end, dtype=float), lane.shape)[mask]
+        res.x[ids] = x[mask]
+        res.y[ids] = y[mask]
+        res.phi[ids] = phi[mask]
+        res.state[ids] = state[mask]
+        res.last_fired[ids] = last_fired[mask]
+        res.first_change_t[ids] = first_change[mask]
+        res.min_clearance[ids] = min_clear[mask]
+
+    start_hit = np.asarray((clear <= 0.0).any(axis=1), dtype=bool)
+    if start_hit.any():
+        idx = np.flatnonzero(start_hit)
+        for i in idx:
+            w = world.worlds[int(i)]
+            chk = CollisionChecker(w, veh)
+            pose = Pose(float(x[i]), float(y[i]), float(phi[i]))
+            c = chk.clearance(pose)
+            hit = int(np.flatnonzero(c <= 0.0)[0]) if (c <= 0.0).any() else \
+                int(np.argmin(clear[i]))
+            region = veh.footprint(pose).intersection(chk.polygons[hit])
+            pt = region.representative_point()
+            res.contact_obstacle[lane[i]] = hit
+            res.contact_point[lane[i]] = (float(pt.x), float(pt.y))
+            res.collision_state[lane[i]] = state[i]
+        retire(start_hit, COLLISION, 0.0)
+
+    ref_checks = 0
+    alive = ~start_hit
+    k = 0
+    while True:
+        # -- compaction ------------------------------------------------------
+        if not alive.all():
+            keep = np.flatnonzero(alive)
+            if keep.size == 0:
+                break
+            lane, x, y, phi, s_meas = lane[keep], x[keep], y[keep], phi[keep], s_meas[keep]
+            n_steps, steer_prev = n_steps[keep], steer_prev[keep]
+            first_change, last_fired, state = first_change[keep], last_fired[keep], state[keep]
+            ranges, min_clear, lower = ranges[keep], min_clear[keep], lower[keep]
+            world = world.take(keep)
+            controller.take(keep)
+            if rng is not None:
+                rng.take(keep)
+            checkers = {}
+        n = lane.shape[0]
+        alive = np.ones(n, dtype=bool)
+        t = k * dt
+        # -- 1. controller tick ----------------------------------------------------
+        readings: dict[str, FloatArray] = {b: ranges[:, j] for j, b in enumerate(beams)}
+        if rng is not None:
+            z = rng.standard_normal((n,))
+            readings["heading"] = wrap_angle_np(phi + compass.sigma * z)
+        else:
+            readings["heading"] = wrap_angle_np(phi + 0.0)
+        readings["odometer"] = (odo.tick_mm * np.floor(s_meas / odo.tick_mm + 1e-9)
+                                if odo.tick_mm > 0 else s_meas.copy())
+        cmd = controller.step(readings, t)
+        new_state = np.asarray(controller.states, dtype=np.int64)
+        fired = np.asarray(cmd.fired, dtype=np.int64)
+        last_fired = np.where(fired >= 0, fired, last_fired)
+        changed = (new_state != state) & np.isnan(first_change)
+        first_change[changed] = t
+        state = new_state.copy()
+        speed = np.asarray(cmd.speed, dtype=float)
+        steer = np.asarray(cmd.steer, dtype=float)
+        failed = np.asarray(cmd.failed, dtype=bool) | ~(np.isfinite(speed) & np.isfinite(steer))
+        finished = ~failed & np.asarray(controller.finished, dtype=bool)
+        if failed.any():
+            retire(failed, CONTROLLER_ERROR, t)
+        if finished.any():
+            retire(finished, PARKED, t)
+        alive &= ~(failed | finished)
+        # -- 2. timeout ----------------------------------------------------------------
+        over = alive & (k >= n_steps)
+        if over.any():
+            retire(over, TIMEOUT, t)
+            alive &= ~over
+        if not alive.any():
+            continue
+        # -- 3. limits and motion -------------------------------------------------
+        v = np.clip(np.where(alive, speed, 0.0), -veh.v_max, veh.v_max)
+        th = np.where(alive, steer, 0.0)
+        if veh.steer_rate_max is not None:
+            dmax = veh.steer_rate_max * dt
+            has_prev = ~np.isnan(steer_prev)
+            th = np.where(has_prev, np.clip(th, steer_prev - dmax, steer_prev + dmax), th)
+        th = np.clip(th, -veh.theta_max, veh.theta_max)
+        x1, y1, phi1 = step_np(x, y, phi, v, th, dt, veh.l)
+        # -- 4. collisions ------------------------------------------------------------
+        ds = np.abs(v) * dt
+        dphi = np.abs(phi1 - phi)
+        reach = ds + r_max * dphi
+        cand = alive[:, None] & (lower <= (reach + _BAND + 1e-6)[:, None])
+        fb1 = footprint_boxes(x1, y1, phi1, veh)
+        lower1 = box_distance(fb1, world.box)
+        pad = np.arange(k_obs)[None, :] >= world.n_obstacles[:, None]
+        lower1[pad] = np.inf
+        decide = np.zeros(n, dtype=bool)  # lanes for the reference check
+        d1_exact = None
+        if cand.any():
+            li, oi = np.nonzero(cand)
+            d0 = pair_distances(x[li], y[li], phi[li], veh, world, li, oi)
+            d1 = pair_distances(x1[li], y1[li], phi1[li], veh, world, li, oi)
+            meet1 = d1 <= 0.0
+            close = meet1 | (np.maximum(d0, d1) - reach[li] <= _BAND)
+            decide[li[close]] = True
+            d1_exact = (li, oi, d1)
+        if decide.any():
+            for i in np.flatnonzero(decide):
+                ref_checks += 1
+                contact = _reference_check(checkers, int(i), world, veh, step_scalar,
+                                           float(x[i]), float(y[i]), float(phi[i]),
+                                           float(v[i]), float(th[i]), dt, t)
+                if contact is None:
+                    continue
+                p = contact.pose
+                oid = world.worlds[int(i)].names.index(contact.obstacle)
+                gi = lane[i]
+                res.contact_obstacle[gi] = oid
+                res.contact_point[gi] = contact.point
+                res.collision_state[gi] = state[i]
+                res.collision_last[gi] = last_fired[i]
+                x[i], y[i], phi[i] = p.x, p.y, p.phi
+                cc = clearances(x[i:i + 1], y[i:i + 1], phi[i:i + 1], veh, world.take(
+                    np.array([i])))[0]
+                min_clear[i] = np.minimum(min_clear[i], cc)
+                one = np.zeros(n, dtype=bool)
+                one[i] = True
+                retire(one, COLLISION, contact.t)
+                alive[i] = False
+        # -- 5. advance, sensors, clearances ------------------------------------------
+        x, y, phi = np.where(alive, x1, x), np.where(alive, y1, y), np.where(alive, phi1, phi)
+        steer_prev = np.where(alive, th, steer_prev)
+        s_meas = s_meas + np.where(alive, v * dt, 0.0)
+        k += 1
+        t = k * dt
+        if scan_period is None or t >= next_scan - 1e-9:
+            ranges = lidar.measure(beam_ranges_lanes(x, y, phi, veh, world, beams), meas_rng)
+            if scan_period is not None:
+                scan_index += 1
+                next_scan = scan_index * scan_period
+        lower = lower1
+        need = alive[:, None] & (lower1 < min_clear)
+        if d1_exact is not None:
+            li, oi, d1 = d1_exact
+            lower[li, oi] = d1
+            np.minimum.at(min_clear, (li, oi), np.where(alive[li], d1, np.inf))
+            need[li, oi] = False
+        if need.any():
+            li, oi = np.nonzero(need)
+            d = pair_distances(x[li], y[li], phi[li], veh, world, li, oi)
+            lower[li, oi] = d
+            min_clear[li, oi] = np.minimum(min_clear[li, oi], d)
+        # -- 6. end of road -----------------------------------------------------------
+        out = alive & (x > world.x_end)
+        if out.any():
+            retire(out, REFUSED, t)
+            alive &= ~out
+        res.ticks[lane] = k
+    res.reference_checks = ref_checks
+    final_metrics_lanes(res, bw, veh)
+    return res
+
+
+def _reference_check(
+    checkers: dict[int, CollisionChecker], i: int, world: BatchWorld, veh: VehicleParams,
+    step_fn: Callable[..., Pose], x: float, y: float, phi: float, v: float, th: float,
+    dt: float, t0: float,
+) -> Contact | None:
+    """The reference's exact check of one lane's step (see the module docstring)."""
+    chk = checkers.get(i)
+    if chk is None:
+        chk = checkers[i] = CollisionChecker(world.worlds[i], veh)
+    start = Pose(x, y, phi)
+
+    def pose_at(tau: float) -> Pose:
+        return cast(Pose, step_fn(start, v, th, tau, veh))
+
+    return chk.check_step(pose_at, dt, t0, chk.clearance(start))
