@@ -469,12 +469,30 @@ def _rel_prop(pid: str, loc: Loc, reg: str, expr: Expr, state: str) -> Prop:
 # ----------------------------------------------------------------------------- replay
 
 
+_CONTROLLERS: dict[int, tuple[Table, Any]] = {}
+
+
+def _controller(table: Table) -> Any:
+    from fsm.engine import TableController
+
+    hit = _CONTROLLERS.get(id(table))
+    if hit is None or hit[0] is not table:
+        if len(_CONTROLLERS) > 8:
+            _CONTROLLERS.clear()
+        hit = (table, TableController(table, record=False))
+        _CONTROLLERS[id(table)] = hit
+    ctl = hit[1]
+    ctl.reset()
+    return ctl
+
+
 def replay(table: Table, inputs: Sequence[Mapping[str, float]]) -> tuple[list[dict[str, Any]],
                                                                          str | None]:
-    """Run the reference engine on ``inputs``; the trace rows and the error, if any."""
-    from fsm.engine import ControllerError, TableController
+    """Run the reference engine (:class:`fsm.engine.TableController`, from its
+    initial state) on ``inputs``; the trace rows and the engine's error, if any."""
+    from fsm.engine import ControllerError
 
-    ctl = TableController(table)
+    ctl = _controller(table)
     rows: list[dict[str, Any]] = []
     for k, x in enumerate(inputs):
         regs_before = ctl.registers
@@ -495,33 +513,53 @@ def replay(table: Table, inputs: Sequence[Mapping[str, float]]) -> tuple[list[di
 
 def confirm(table: Table, inputs: Sequence[Mapping[str, float]],
             accept: Callable[[list[dict[str, Any]], str | None], bool],
-            tries: int = 24, seed: int = 0) -> list[dict[str, Any]] | None:
+            expected: Sequence[str] | None = None, tries: int = 12,
+            seed: int = 0) -> list[dict[str, Any]] | None:
     """Replay ``inputs`` and probes around them; the first trace ``accept`` takes.
 
     A model found by z3 often sits exactly on a guard's boundary, where float
-    rounding may decide the other way; the probes nudge every present reading by
-    a few relative epsilons (both directions, then seeded random signs).
+    rounding may decide the other way. The probes first nudge, one at a time, the
+    readings of the first tick where the replay leaves the states z3 predicted
+    (``expected``, the state after each tick) by relative epsilons in both
+    directions, then every reading of the last ticks together (both signs, then
+    seeded random signs). Every probe is a real input sequence, replayed in full.
     """
     rows, err = replay(table, inputs)
     if accept(rows, err):
         return rows
-    rng = random.Random(seed)
     domains = {i.name: (i.lo, i.hi) for i in table.inputs}
+
+    def nudged(v: float, name: str, sign: float, eps: float) -> float:
+        lo, hi = domains[name]
+        return min(hi, max(lo, v + sign * eps * max(1.0, abs(v))))
+
+    probes: list[list[dict[str, float]]] = []
+    if expected is not None:
+        got = [r["state"] if "error" not in r else "!" for r in rows]
+        j = next((i for i, (a, b) in enumerate(zip(got, expected, strict=False)) if a != b),
+                 len(inputs) - 1)
+        j = min(j, len(inputs) - 1)
+        for eps in (1e-12, 1e-9, 1e-6, 1e-3):
+            for name, v in inputs[j].items():
+                if math.isnan(v):
+                    continue
+                for sign in (1.0, -1.0):
+                    p = [dict(x) for x in inputs]
+                    p[j][name] = nudged(v, name, sign, eps)
+                    probes.append(p)
+    rng = random.Random(seed)
     for n in range(tries):
-        eps = (1e-9, 1e-6, 1e-3, 1e-1)[n % 4]
-        probe = []
+        eps = (1e-9, 1e-6, 1e-3)[n % 3]
+        p = []
         for x in inputs:
             y = {}
             for k, v in x.items():
-                if math.isnan(v):
-                    y[k] = v
-                    continue
-                lo, hi = domains[k]
-                sign = (1, -1)[n // 4 % 2] if n < 8 else rng.choice((-1, 0, 1))
-                w = v + sign * eps * max(1.0, abs(v))
-                y[k] = min(hi, max(lo, w))
-            probe.append(y)
-        rows, err = replay(table, probe)
+                sign = (1.0, -1.0)[n // 3 % 2] if n < 6 else rng.choice((-1.0, 0.0, 1.0))
+                y[k] = v if math.isnan(v) else nudged(v, k, sign, eps)
+            p.append(y)
+        probes.append(p)
+    for p in probes:
+        rows, err = replay(table, p)
         if accept(rows, err):
             return rows
     return None
@@ -625,6 +663,8 @@ class Analysis:
     bmc: Unrolling | None = None
     reached_depth: int = 0
     notes: list[str] = field(default_factory=list)
+    witnesses: list[list[dict[str, Any]]] = field(default_factory=list)
+    fires: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.enc = Encoder(self.table, self.options, prefix="")
@@ -656,11 +696,14 @@ class Analysis:
             if res == z3.sat:
                 m = self.solver.model()
                 ins = u.trace_inputs(m, k)
+                states = u.model_states(m, k)
+
                 def ok(r: list[dict[str, Any]], e: str | None, k: int = k) -> bool:
                     return accept(r, e, k)
 
-                rows = confirm(self.table, ins, ok)
+                rows = confirm(self.table, ins, ok, states)
                 if rows is not None:
+                    self.witnesses.append(rows)
                     return Verdict.VIOLATED, rows, ""
                 reason = (f"z3 found a {k}-tick trace (under abstraction or real arithmetic) "
                           "that the float replay did not confirm")
@@ -671,39 +714,72 @@ class Analysis:
         return None, None, ""
 
     def run_reachability(self) -> None:
+        """Shortest replayed traces entering every state and firing every transition.
+
+        One query per round asks for *any* uncovered target at depth ``k``; a
+        confirmed trace covers every state it visits and every transition it
+        fires (with its prefix as the witness)."""
         t0 = time.perf_counter()
         for s in self.table.states:
             st = PropStatus(state_absent_prop(self.table, s.name))
             self.reach[s.name] = st
             if s.initial:
                 st.verdict, st.how = Verdict.VIOLATED, "initial state"
-        depth = self.options.depth
-        for k in range(1, depth + 1):
-            pending = [n for n, st in self.reach.items() if st.verdict is not Verdict.VIOLATED]
-            if not pending:
+        sid, tid = self.enc.sid, self.enc.tid
+
+        def cover(rows: list[dict[str, Any]]) -> None:
+            for i, r in enumerate(rows):
+                st = self.reach[r["state"]]
+                if st.verdict is not Verdict.VIOLATED:
+                    st.verdict, st.witness = Verdict.VIOLATED, rows[:i + 1]
+                    st.how = f"reached in {i + 1} ticks"
+                if r.get("transition") and r["transition"] not in self.fires:
+                    self.fires[r["transition"]] = rows[:i + 1]
+
+        for k in range(1, self.options.depth + 1):
+            if all(st.verdict is Verdict.VIOLATED for st in self.reach.values()) and \
+                    all(t.id in self.fires for t in self.table.transitions):
                 break
             u = self.unroll_to(k)
             self.reached_depth = k
-            for name in pending:
-                st = self.reach[name]
-                target = u.configs[k].state == self.enc.sid[name]
+            tried: set[str] = set()
+            while True:
+                todo_s = [n for n, st in self.reach.items()
+                          if st.verdict is not Verdict.VIOLATED and n not in tried]
+                todo_t = [t.id for t in self.table.transitions
+                          if t.id not in self.fires and t.id not in tried]
+                if not todo_s and not todo_t:
+                    break
+                target = z3.Or(*[u.configs[k].state == sid[n] for n in todo_s],
+                               *[u.steps[k - 1].fired == tid[n] for n in todo_t])
                 res = self.solver.check(*u.until(k), target)
-                if res == z3.sat:
-                    m = self.solver.model()
-                    ins = u.trace_inputs(m, k)
-                    states = u.model_states(m, k)
-                    def ok(r: list[dict[str, Any]], e: str | None, name: str = name) -> bool:
-                        return e is None and r[-1]["state"] == name
+                if res == z3.unknown:
+                    for n in todo_s:
+                        self.reach[n].how = f"solver: {self.solver.reason_unknown()}"
+                    break
+                if res != z3.sat:
+                    break
+                m = self.solver.model()
+                states = u.model_states(m, k)
+                fired = m.eval(u.steps[k - 1].fired, model_completion=True).as_long()
+                name = states[-1] if states[-1] in todo_s else self.table.transitions[fired].id
+                tried.add(name)
+                ins = u.trace_inputs(m, k)
+                last_state, last_tr = states[-1], (self.table.transitions[fired].id
+                                                   if fired >= 0 else None)
 
-                    rows = confirm(self.table, ins, ok)
-                    if rows is not None:
-                        st.verdict, st.witness = Verdict.VIOLATED, rows
-                        st.how = f"reached in {k} ticks"
-                    else:
-                        st.how = (f"z3 reaches it in {k} ticks (states {states}) but the "
-                                  "float replay did not confirm")
-                elif res == z3.unknown:
-                    st.how = f"solver: {self.solver.reason_unknown()}"
+                def ok(r: list[dict[str, Any]], e: str | None, last_state: str = last_state,
+                       last_tr: str | None = last_tr) -> bool:
+                    return e is None and r[-1]["state"] == last_state and \
+                        r[-1]["transition"] == last_tr
+
+                rows = confirm(self.table, ins, ok, states)
+                if rows is not None:
+                    self.witnesses.append(rows)
+                    cover(rows)
+                elif name in self.reach:
+                    self.reach[name].how = (f"z3 reaches it in {k} ticks (states {states}) but "
+                                            "the float replay did not confirm")
         for st in self.reach.values():
             st.seconds = time.perf_counter() - t0
 
@@ -735,14 +811,11 @@ class Analysis:
         """The largest subset of ``candidates`` that is 1-inductive and holds after tick 1."""
         # base case: after the first tick
         u = self.unroll_to(1)
-        alive = []
-        for p in candidates:
-            term = p.build(self.enc, u.configs[1], u.ticks[0], u.steps[0].outputs)
-            self.solver.add(*self.enc.ctx.side[u._side:])
-            u._side = len(self.enc.ctx.side)
-            res = self.solver.check(*u.until(1), z3.Not(term))
-            if res == z3.unsat:
-                alive.append(p)
+        terms = {p.id: p.build(self.enc, u.configs[1], u.ticks[0], u.steps[0].outputs)
+                 for p in candidates}
+        self.solver.add(*self.enc.ctx.side[u._side:])
+        u._side = len(self.enc.ctx.side)
+        alive = self._filter(self.solver, u.until(1), candidates, terms)
         s, cs, xs, outs, enc = self._induction_frame(1, "h")
         hyp = {p.id: z3.Bool(f"hyp.{p.id}") for p in alive}
         goal = {}
@@ -755,14 +828,39 @@ class Analysis:
             # nothing can be concluded from an empty frame
             self.notes.append("induction frame inconsistent or unknown; no lemma kept")
             return []
-        changed = True
-        while changed:
-            changed = False
-            for p in list(alive):
-                res = s.check(*[hyp[q.id] for q in alive], z3.Not(goal[p.id]))
-                if res != z3.unsat:
-                    alive.remove(p)
-                    changed = True
+        alive = self._filter(s, [], alive, goal, hyp)
+        return alive
+
+    @staticmethod
+    def _filter(s: z3.Solver, base: list[z3.BoolRef], cands: list[Prop],
+                goal: Mapping[str, z3.BoolRef],
+                hyp: Mapping[str, z3.BoolRef] | None = None) -> list[Prop]:
+        """Drop candidates until no goal of the survivors can be falsified.
+
+        One query asks for a model falsifying *some* goal; every goal false in it
+        is dropped (with ``hyp``, the survivors' hypotheses are re-assumed: Houdini).
+        An ``unknown`` answer falls back to one query per candidate, dropping
+        those not proved."""
+        alive = list(cands)
+        while alive:
+            assume = base + ([hyp[p.id] for p in alive] if hyp is not None else [])
+            res = s.check(*assume, z3.Or(*[z3.Not(goal[p.id]) for p in alive]))
+            if res == z3.unsat:
+                break
+            if res == z3.sat:
+                m = s.model()
+                bad = [p for p in alive
+                       if z3.is_false(m.eval(goal[p.id], model_completion=True))]
+                if bad:
+                    alive = [p for p in alive if p not in bad]
+                    continue
+            kept = []
+            for p in alive:
+                if s.check(*assume, z3.Not(goal[p.id])) == z3.unsat:
+                    kept.append(p)
+            if kept == alive:
+                break
+            alive = kept
         return alive
 
     def k_induction(self, p: Prop, lemmas: list[Prop]) -> tuple[int | None, str]:
@@ -874,13 +972,11 @@ class Frame:
     config: Config
     prev: Tick
     outputs: dict[str, z3.ArithRef]
+    _n: int = field(default=0, init=False)
 
     def flush(self) -> None:
         self.solver.add(*self.enc.ctx.side[self._n:])
         self._n = len(self.enc.ctx.side)
-
-    def __post_init__(self) -> None:
-        self._n: int = 0
 
 
 def _distinct(a: Config, b: Config) -> z3.BoolRef:

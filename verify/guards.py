@@ -38,7 +38,7 @@ from rules.evaluate import EvalError, compile_scalar
 from rules.expr import Name
 from rules.model import Table, Transition
 
-from .bmc import Analysis, Frame, Unrolling
+from .bmc import Analysis, Encoder, Frame, Unrolling
 from .results import Location, Result, Verdict
 from .z3terms import model_value
 
@@ -79,6 +79,13 @@ def _probe(table: Table, point: dict[str, Any],
                     if ok(cand):
                         return cand
     return None
+
+
+def _both(table: Table, pair: list[Transition]) -> Callable[[dict[str, Any]], bool]:
+    def ok(p: dict[str, Any]) -> bool:
+        return _eval_guards(table, pair, p) == [True, True]
+
+    return ok
 
 
 def guard_results(table: Table, an: Analysis) -> list[Result]:
@@ -140,7 +147,8 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
     for i in range(len(trs)):
         for j in range(i + 1, len(trs)):
             a, b = trs[i], trs[j]
-            rid = f"guard.overlap.{state}.{a.id}~{b.id}"
+            # the id does not depend on the file order of the pair
+            rid = f"guard.overlap.{state}." + "~".join(sorted((a.id, b.id)))
             loc = Location.of(b.guard_loc)
             r, m = check(guards[i], guards[j])
             if r == z3.unsat:
@@ -149,9 +157,7 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
                                   severity="warning", seconds=tag()))
             elif r == z3.sat and m is not None:
                 pt0 = _point(fr, x, m, state)
-                pair = [a, b]
-                got = _probe(table, pt0,
-                             lambda p, pair=pair: _eval_guards(table, pair, p) == [True, True])
+                got = _probe(table, pt0, _both(table, [a, b]))
                 pt = got or pt0
                 if got is not None:
                     res.append(Result(rid, "guard.overlap", Verdict.VIOLATED, loc,
@@ -216,6 +222,11 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
 def _fires(table: Table, an: Analysis, t: Transition, loc: Location,
            tag: Callable[[], float]) -> Result:
     tix = an.enc.tid[t.id]
+    if t.id in an.fires:  # covered by the reachability search
+        rows = an.fires[t.id]
+        return Result(f"guard.fires.{t.id}", "guard.fires", Verdict.PROVED, loc,
+                          f"transition {t.id} fires on a replayed {len(rows)}-tick trace",
+                          witness={"trace": rows}, severity="info", seconds=tag())
 
     def target(k: int, u: Unrolling) -> z3.BoolRef:
         return u.steps[k - 1].fired == tix
@@ -223,11 +234,11 @@ def _fires(table: Table, an: Analysis, t: Transition, loc: Location,
     def accept(rows: list[dict[str, Any]], err: str | None, k: int) -> bool:
         return err is None and len(rows) == k and rows[-1]["transition"] == t.id
 
-    verdict, rows, reason = an.find(target, an.options.depth, accept)
+    verdict, found, reason = an.find(target, an.options.depth, accept)
     if verdict is Verdict.VIOLATED:
         return Result(f"guard.fires.{t.id}", "guard.fires", Verdict.PROVED, loc,
-                      f"transition {t.id} fires on a replayed {len(rows or [])}-tick trace",
-                      witness={"trace": rows}, severity="info", seconds=tag())
+                      f"transition {t.id} fires on a replayed {len(found or [])}-tick trace",
+                      witness={"trace": found}, severity="info", seconds=tag())
     why = reason or f"no trace within {an.options.depth} ticks fires it"
     return Result(f"guard.fires.{t.id}", "guard.fires", Verdict.UNKNOWN, loc,
                   f"transition {t.id}: its guard can hold in the over-approximated domain, "
@@ -280,7 +291,7 @@ def vacuity_results(table: Table, an: Analysis) -> list[Result]:
                               "a fact about constants, not about the controller",
                               severity="warning"))
             continue
-        enc = an.enc
+        enc = Encoder(table, an.options, prefix=f"vac.{inv.id}.")
         c = enc.config(f"vac.{inv.id}")
         x = enc.tick(f"vac.{inv.id}")
         outs = {o: z3.Real(f"vac.{inv.id}.{o}") for o in ("speed", "steer")}

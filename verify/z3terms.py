@@ -321,11 +321,16 @@ class Ctx:
         lem: list[z3.BoolRef] = []
         if f == "atan":
             lem += [y > -half, y < half, (x > 0) == (y > 0), (x < 0) == (y < 0),
-                    z3.If(x >= 0, y <= x, y >= x)]
+                    z3.If(x >= 0, y <= x, y >= x),
+                    # concavity on [0, 1]: atan lies above its chord pi/4 * x there
+                    z3.Implies(z3.And(x >= 0, x <= 1), y >= pi / 4 * x),
+                    z3.Implies(z3.And(x <= 0, x >= -1), y <= pi / 4 * x)]
         elif f == "asin":
             dom = z3.And(x >= -1, x <= 1)
             lem += [z3.Implies(dom, z3.And(y >= -half, y <= half, (x > 0) == (y > 0),
-                                           (x < 0) == (y < 0), z3.If(x >= 0, y >= x, y <= x)))]
+                                           (x < 0) == (y < 0), z3.If(x >= 0, y >= x, y <= x),
+                                           # convexity on [0, 1]: the chord bounds asin
+                                           z3.If(x >= 0, y <= half * x, y >= half * x)))]
         elif f == "acos":
             dom = z3.And(x >= -1, x <= 1)
             lem += [z3.Implies(dom, z3.And(y >= 0, y <= pi, (x == 1) == (y == 0),

@@ -1,0 +1,89 @@
+"""Checking the checker: every seeded defect is caught, with its kind, at its line.
+
+Each ``tests/data/defects/*.yaml`` starts with ``# expect: KIND LINE`` comments;
+KIND matches a result's kind exactly (``invariant``) or as a prefix family
+(``partial.division``). Also: nothing is ``proved`` that a replayed witness
+refutes.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from rules import load
+from verify.bmc import invariant_prop, replay
+from verify.results import Verdict
+
+DEFECTS = sorted((Path(__file__).parent.parent / "data" / "defects").glob("*.yaml"))
+EXPECT = re.compile(r"^# expect: (\S+) (\d+)\s*$", re.M)
+
+
+def _expects(path: Path) -> list[tuple[str, int]]:
+    return [(k, int(n)) for k, n in EXPECT.findall(path.read_text())]
+
+
+def test_there_are_defects() -> None:
+    assert len(DEFECTS) >= 10
+    assert all(_expects(p) for p in DEFECTS)
+
+
+@pytest.mark.parametrize("path", DEFECTS, ids=lambda p: p.stem)
+def test_defect_is_caught(path: Path, report_of: Any, report_of_text: Any) -> None:
+    report = report_of(str(path))
+    for kind, line in _expects(path):
+        hits = [r for r in report.results if r.verdict is Verdict.VIOLATED
+                and r.location is not None and r.location.line == line
+                and (r.kind == kind or r.kind.startswith(kind + "."))]
+        assert hits, f"{path.name}: no violated {kind} at line {line}:\n" + "\n".join(
+            f"{r.verdict.value} {r.kind} {r.location.line if r.location else '-'} {r.id}"
+            for r in report.results if r.verdict is not Verdict.PROVED)
+    if any(k not in ("invariant.vacuity",) for k, _ in _expects(path)):
+        assert report.exit_code == 1
+
+
+@pytest.mark.parametrize("path", DEFECTS, ids=lambda p: p.stem)
+def test_nothing_proved_that_a_witness_refutes(path: Path, report_of: Any,
+                                                report_of_text: Any) -> None:
+    report = report_of(str(path))
+    table = load(str(path))
+    traces = [r.witness["trace"] for r in report.results
+              if r.witness and r.witness.get("trace")]
+    verdicts = {r.id: r.verdict for r in report.results}
+    for inv in table.invariants:
+        prop = invariant_prop(table, inv)
+        if verdicts.get(prop.id) is not Verdict.PROVED:
+            continue
+        for trace in traces:
+            for row in trace:
+                if "error" not in row:
+                    assert prop.holds(row) is not False, (prop.id, row)
+    # violated invariants: the witness replays and breaks the invariant in floats
+    for r in report.results:
+        if r.kind == "invariant" and r.verdict is Verdict.VIOLATED:
+            assert r.witness is not None
+            trace = r.witness["trace"]
+            rows, err = replay(table, [row["inputs"] for row in trace])
+            assert err is None
+            inv = table.invariants[[f"invariant.{i.id}" for i in table.invariants].index(r.id)]
+            assert invariant_prop(table, inv).holds(rows[-1]) is False
+        if r.kind.startswith("partial.") and r.verdict is Verdict.VIOLATED:
+            assert r.witness is not None
+            ins = [row["inputs"] for row in r.witness["trace"]]
+            rows, err = replay(table, ins)
+            assert err is not None
+        if r.kind == "reach.state" and r.verdict is Verdict.PROVED and r.witness:
+            state = r.id.split(".", 1)[1]
+            assert any(row["state"] == state for row in r.witness["trace"])
+            # proved-unreachable states never appear on any witness
+    unreachable = {r.id.split(".", 1)[1] for r in report.results
+                   if r.kind == "reach.state" and r.verdict is Verdict.VIOLATED}
+    for trace in traces:
+        for row in trace:
+            assert row["state"] not in unreachable
+            for v in row["inputs"].values():
+                assert isinstance(v, float) and (math.isnan(v) or math.isfinite(v))
