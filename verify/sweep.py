@@ -24,9 +24,14 @@ run:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import csv
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -228,3 +233,392 @@ def simulate_batch(table: Table, scenarios: Sequence[Scenario]) -> BatchRun:
     passed, criteria = acceptance_lanes(table, res)
     names = [w.names if w is not None else () for w in worlds]
     return BatchRun(table, scs, res, fired, states, passed, criteria, names, reference)
+
+
+# ------------------------------------------------------------------ the sweep
+@dataclass(frozen=True)
+class SweepSpec:
+    """What a sweep runs.
+
+    Attributes
+    ----------
+    rules : str
+        Rule file or bundled table name (each worker loads it).
+    d_values, p_values : tuple of float
+        Grid [mm].
+    seeds : int
+        Runs per cell (seeds ``0 .. seeds-1``); with more than one seed, rates.
+    noise : bool
+        Sensor noise on.
+    world : tuple of (str, Any)
+        Extra ``World.paper`` options (see :data:`verify.closedloop.WORLD_KEYS`).
+    dt, t_max : float
+        Simulator step and time limit [s].
+    """
+
+    rules: str
+    d_values: tuple[float, ...]
+    p_values: tuple[float, ...]
+    seeds: int = 1
+    noise: bool = False
+    world: tuple[tuple[str, Any], ...] = ()
+    dt: float = 0.02
+    t_max: float = 120.0
+
+    def cells(self) -> list[tuple[float, float]]:
+        """All ``(d, p)`` cells, d-major."""
+        return [(d, p) for d in self.d_values for p in self.p_values]
+
+
+def default_ranges(table: Table) -> tuple[tuple[float, float, int], tuple[float, float, int]]:
+    """Section 5's ranges: d from 0.15 W to 0.40 W in ~1 mm steps, p from p_min to 2 L (100).
+
+    Returns
+    -------
+    (d_lo, d_hi, n_d), (p_lo, p_hi, n_p)
+        [mm], counts.
+    """
+    c = table.constants
+    w, length = c["W"], c["L"]
+    d_lo, d_hi = 0.15 * w, 0.40 * w
+    n_d = int(round(d_hi - d_lo)) + 1
+    p_lo = c.get("p_min", math.sqrt(2 * c["l"] / math.tan(c["theta_max"]) * w
+                                    + (length - c["b"]) ** 2))
+    return (d_lo, d_hi, n_d), (float(p_lo), 2 * length, 100)
+
+
+def linspace(lo: float, hi: float, n: int) -> tuple[float, ...]:
+    """``n`` evenly spaced values from ``lo`` to ``hi`` (``lo`` alone for ``n == 1``)."""
+    if n < 1:
+        raise ValueError("a range needs at least one value")
+    return tuple(float(v) for v in np.linspace(lo, hi, n))
+
+
+_TABLES: dict[str, Table] = {}
+
+
+def _table(rules: str) -> Table:
+    t = _TABLES.get(rules)
+    if t is None:
+        from rules import load
+
+        t = _TABLES[rules] = load(rules)
+    return t
+
+
+def run_chunk(spec: SweepSpec, cells: Sequence[tuple[float, float]]) -> list[dict[str, Any]]:
+    """Run the cells of one chunk (all seeds) as one batch; one CSV row per cell.
+
+    A top-level function of plain arguments, so process pools and Dask can
+    ship it.
+    """
+    table = _table(spec.rules)
+    world = dict(spec.world)
+    scs = [Scenario(d, p, noise=spec.noise, seed=s, world=world, dt=spec.dt, t_max=spec.t_max)
+           for d, p in cells for s in range(spec.seeds)]
+    run = simulate_batch(table, scs)
+    rows = []
+    r = run.result
+    for ci, (d, p) in enumerate(cells):
+        lanes = range(ci * spec.seeds, (ci + 1) * spec.seeds)
+        classes = [run.outcome_class(i) for i in lanes]
+        counts = {c: classes.count(c) for c in CLASSES}
+        best = max(CLASSES, key=lambda c: (counts[c], -CLASSES.index(c)))
+        ia = np.asarray(list(lanes))
+        clear = np.min(r.min_clearance[ia], axis=1)
+        metrics = {
+            "heading_error_deg": np.degrees(r.heading_error[ia]),
+            "lateral_offset_mm": r.lateral_offset[ia],
+            "gap_front_mm": r.gap_front[ia],
+            "gap_rear_mm": r.gap_rear[ia],
+            "centring_error_mm": r.centring_error[ia],
+            "min_clearance_mm": clear,
+            "time_s": r.time_s[ia],
+        }
+        row: dict[str, Any] = {"d": repr(float(d)), "p": repr(float(p)), "outcome": best,
+                               "runs": spec.seeds}
+        for c in CLASSES:
+            row[f"rate_{c}"] = f"{counts[c] / spec.seeds:.6g}"
+        for name, vals in metrics.items():
+            vals = np.asarray(vals, dtype=float)
+            ok = vals[np.isfinite(vals)]
+            row[name] = f"{float(ok.mean()):.6g}" if ok.size else "nan"
+        row["states"] = "->".join(run.states[ia[0]])
+        rows.append(row)
+    return rows
+
+
+def csv_columns() -> list[str]:
+    """Columns of the sweep CSV, in order."""
+    return (["d", "p", "outcome", "runs"] + [f"rate_{c}" for c in CLASSES]
+            + [m for m, _ in CSV_METRICS] + ["states"])
+
+
+def read_csv(path: str | os.PathLike[str]) -> list[dict[str, str]]:
+    """Rows of a sweep CSV (empty when the file does not exist)."""
+    if not os.path.exists(path):
+        return []
+    with open(path, newline="") as fh:
+        return [row for row in csv.DictReader(fh) if row.get("d") and row.get("p")]
+
+
+def _key(d: float | str, p: float | str) -> tuple[float, float]:
+    return (float(d), float(p))
+
+
+class Progress:
+    """A one-line progress bar on a stream (stderr); silent when disabled.
+
+    Parameters
+    ----------
+    total : int
+        Cells to do.
+    enabled : bool
+        Draw at all (callers pass ``stream.isatty() and not quiet``).
+    """
+
+    def __init__(self, total: int, enabled: bool, stream: TextIO | None = None) -> None:
+        self.total = total
+        self.done = 0
+        self.enabled = enabled and total > 0
+        self.stream = stream if stream is not None else sys.stderr
+        self.t0 = time.perf_counter()
+
+    def advance(self, k: int) -> None:
+        """``k`` more cells are done."""
+        self.done += k
+        if not self.enabled:
+            return
+        frac = self.done / self.total
+        width = 30
+        bar = "#" * int(round(frac * width))
+        el = time.perf_counter() - self.t0
+        self.stream.write(f"\r[{bar:<{width}}] {self.done}/{self.total} cells  {el:6.1f} s")
+        if self.done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def chunked(cells: Sequence[tuple[float, float]], size: int) -> list[list[tuple[float, float]]]:
+    """Consecutive chunks of at most ``size`` cells."""
+    size = max(1, size)
+    return [list(cells[i:i + size]) for i in range(0, len(cells), size)]
+
+
+Executor = Callable[[SweepSpec, list[list[tuple[float, float]]]],
+                    Iterator[list[dict[str, Any]]]]
+
+
+def local_executor(workers: int) -> Executor:
+    """Run chunks on ``workers`` local processes (in this process for ``workers <= 1``)."""
+
+    def execute(spec: SweepSpec, chunks: list[list[tuple[float, float]]]
+                ) -> Iterator[list[dict[str, Any]]]:
+        if workers <= 1 or len(chunks) <= 1:
+            for ch in chunks:
+                yield run_chunk(spec, ch)
+            return
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            pending = {pool.submit(run_chunk, spec, ch) for ch in chunks}
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    yield f.result()
+
+    return execute
+
+
+@dataclass
+class SweepResult:
+    """All rows of a sweep (resumed ones included) and what was run now.
+
+    Attributes
+    ----------
+    rows : list of dict
+        One row per cell (CSV values as strings), grid order.
+    ran : int
+        Cells simulated by this call (the others came from ``--resume``).
+    seconds : float
+        Wall time of this call [s].
+    """
+
+    spec: SweepSpec
+    rows: list[dict[str, Any]]
+    ran: int
+    seconds: float
+
+    def grid(self) -> NDArray[np.int64]:
+        """Class index (into :data:`CLASSES`) per cell, shape ``(len(d), len(p))``; -1 missing."""
+        by = {_key(r["d"], r["p"]): CLASSES.index(r["outcome"]) for r in self.rows}
+        out = np.full((len(self.spec.d_values), len(self.spec.p_values)), -1, dtype=np.int64)
+        for i, d in enumerate(self.spec.d_values):
+            for j, p in enumerate(self.spec.p_values):
+                out[i, j] = by.get(_key(d, p), -1)
+        return out
+
+    def counts(self) -> dict[str, int]:
+        """Cells per outcome class."""
+        return {c: sum(1 for r in self.rows if r["outcome"] == c) for c in CLASSES}
+
+    def smallest_p(self, classes: Sequence[str] = ("parked-ok",)) -> FloatArray:
+        """Per d, the smallest p whose cell is in ``classes`` (NaN: none) [mm]."""
+        g = self.grid()
+        ps = np.asarray(self.spec.p_values)
+        codes = [CLASSES.index(c) for c in classes]
+        out = np.full(len(self.spec.d_values), np.nan)
+        for i in range(g.shape[0]):
+            ok = np.flatnonzero(np.isin(g[i], codes))
+            if ok.size:
+                out[i] = ps[ok[0]]
+        return out
+
+
+def sweep(
+    spec: SweepSpec,
+    *,
+    out: str | os.PathLike[str] | None = None,
+    resume: bool = False,
+    workers: int = 1,
+    chunk: int | None = None,
+    executor: Executor | None = None,
+    progress: bool = False,
+) -> SweepResult:
+    """Run the (d, p) grid of ``spec`` (see the module docstring).
+
+    Parameters
+    ----------
+    spec : SweepSpec
+    out : path, optional
+        CSV to write; every finished chunk is appended and flushed.
+    resume : bool
+        Keep the cells already in ``out`` and run only the others (without
+        it, ``out`` is overwritten).
+    workers : int
+        Local worker processes (ignored when ``executor`` is given).
+    chunk : int, optional
+        Cells per chunk (one batch each); default splits the remaining cells
+        into about two chunks per worker, at most 2000 cells.
+    executor : callable, optional
+        Runs chunks, yielding their rows as they finish (e.g.
+        :func:`verify.distributed.dask_executor`).
+    progress : bool
+        Draw a progress bar on stderr.
+
+    Returns
+    -------
+    SweepResult
+    """
+    t0 = time.perf_counter()
+    done_rows: dict[tuple[float, float], dict[str, Any]] = {}
+    if resume and out is not None:
+        for row in read_csv(out):
+            done_rows[_key(row["d"], row["p"])] = row
+    cells = [c for c in spec.cells() if _key(*c) not in done_rows]
+    par = max(1, workers)
+    size = chunk if chunk else max(1, min(2000, math.ceil(len(cells) / (2 * par))))
+    chunks = chunked(cells, size)
+    run = executor if executor is not None else local_executor(workers)
+    bar = Progress(len(cells), progress)
+    fh: TextIO | None = None
+    writer = None
+    if out is not None:
+        fresh = not (resume and os.path.exists(out) and os.path.getsize(out) > 0)
+        fh = open(out, "w" if fresh else "a", newline="")  # noqa: SIM115 - closed below
+        writer = csv.DictWriter(fh, fieldnames=csv_columns(), extrasaction="ignore")
+        if fresh:
+            writer.writeheader()
+            fh.flush()
+    try:
+        if chunks:
+            for rows in run(spec, chunks):
+                for row in rows:
+                    done_rows[_key(row["d"], row["p"])] = row
+                if writer is not None and fh is not None:
+                    writer.writerows(rows)
+                    fh.flush()
+                bar.advance(len(rows))
+    finally:
+        if fh is not None:
+            fh.close()
+    ordered = [done_rows[_key(*c)] for c in spec.cells() if _key(*c) in done_rows]
+    return SweepResult(spec, ordered, len(cells), time.perf_counter() - t0)
+
+
+# ------------------------------------------------------------------ the map
+def plot_map(result: SweepResult, path: str | os.PathLike[str], table: Table,
+             boundary: bool = True) -> dict[str, Any]:
+    """Draw the (d, p) outcome map like the paper's Fig. 9, with the verifier's boundary.
+
+    p runs along x, d along y; every cell is coloured by its outcome class.
+    When :func:`verify.geometry.feasibility_boundary` is available, its
+    p*(d) is drawn over the map (a note in the legend otherwise); p_min
+    (Eq. 1) and p_min + 110 mm (section 5) are marked.
+
+    Returns
+    -------
+    dict
+        ``{"boundary": ndarray or None, "note": str}``: the verifier's p*(d)
+        [mm] at the d values where it was computed (NaN elsewhere).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.patches import Patch
+
+    spec = result.spec
+    g = result.grid().astype(float)
+    g[g < 0] = np.nan
+    colours = ["#1a9850", "#a6d96a", "#bdbdbd", "#d73027", "#fdae61", "#7b3294"]
+    cmap = ListedColormap(colours)
+    norm = BoundaryNorm(np.arange(-0.5, len(CLASSES) + 0.5), cmap.N)
+    ps = np.asarray(spec.p_values)
+    ds = np.asarray(spec.d_values)
+    fig, ax = plt.subplots(figsize=(8.0, 5.0))
+    ax.pcolormesh(_edges(ps), _edges(ds), g, cmap=cmap, norm=norm, shading="flat")
+    handles: list[Any] = [Patch(color=colours[i], label=c) for i, c in enumerate(CLASSES)
+                          if np.any(g == i)]
+    p_min = float(table.constants.get("p_min", math.nan))
+    drawn = None
+    note = ""
+    if boundary:
+        try:
+            from verify.geometry import feasibility_boundary
+
+            # the verifier is exact but not cheap: at most 14 d values, joined by a line
+            pick = np.unique(np.linspace(0, ds.size - 1, min(ds.size, 14)).round().astype(int))
+            b = feasibility_boundary(table, ds[pick])
+            drawn = np.full(ds.size, np.nan)
+            drawn[pick] = np.asarray(b.p_star, dtype=float)
+            (line,) = ax.plot(drawn[pick], ds[pick], color="black", lw=2.0, marker=".",
+                              label="verifier p*(d)")
+            handles.append(line)
+        except Exception as exc:  # noqa: BLE001 - the map is still useful without it
+            note = f"verifier boundary not drawn ({type(exc).__name__})"
+            handles.append(Patch(color="white", label=note))
+    if math.isfinite(p_min):
+        handles.append(ax.axvline(p_min, color="tab:blue", ls=":", label="p_min (Eq. 1)"))
+        handles.append(ax.axvline(p_min + 110.0, color="tab:blue", ls="--",
+                                  label="p_min + 110 mm (paper)"))
+    ax.set_xlabel("p, gap length [mm]")
+    ax.set_ylabel("d, lateral distance [mm]")
+    noise = "noise" if spec.noise else "noise-free"
+    ax.set_title(f"{table.id}: outcome over (d, p), {spec.seeds} run(s) per cell, {noise}")
+    ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.9)
+    ax.set_xlim(_edges(ps)[0], _edges(ps)[-1])
+    ax.set_ylim(_edges(ds)[0], _edges(ds)[-1])
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return {"boundary": drawn, "note": note}
+
+
+def _edges(v: FloatArray) -> FloatArray:
+    if v.size == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    mid = (v[1:] + v[:-1]) / 2
+    return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+

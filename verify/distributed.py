@@ -1,0 +1,67 @@
+"""Dask backend of ``baliza sweep`` (optional extra ``dask``: ``pip install baliza[dask]``).
+
+The same chunks as the local backend (:func:`verify.sweep.run_chunk`) are
+submitted to a Dask cluster: an existing scheduler (``--scheduler
+tcp://host:8786``) or, when none is given, a :class:`distributed.LocalCluster`
+started for the sweep and closed after it. Rows come back as chunks finish,
+so the CSV is appended and ``--resume`` works exactly as locally.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+from verify.sweep import Executor, SweepSpec, run_chunk
+
+
+class DaskUnavailable(RuntimeError):
+    """``dask.distributed`` is not installed."""
+
+
+def dask_executor(scheduler: str | None = None, *, workers: int = 2,
+                  processes: bool = True, threads_per_worker: int = 1) -> Executor:
+    """An executor for :func:`verify.sweep.sweep` that runs chunks on Dask.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of a running scheduler; default a new ``LocalCluster``.
+    workers : int
+        Workers of the local cluster.
+    processes : bool
+        Local cluster with worker processes (``False``: threads in this
+        process, as the tests use).
+    threads_per_worker : int
+        Threads per local worker (the kernel is numpy-bound: keep 1).
+
+    Raises
+    ------
+    DaskUnavailable
+        When ``distributed`` cannot be imported.
+    """
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise DaskUnavailable("the dask backend needs 'pip install baliza[dask]'") from exc
+
+    def execute(spec: SweepSpec, chunks: list[list[tuple[float, float]]]
+                ) -> Iterator[list[dict[str, Any]]]:
+        cluster: Any = None
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=max(1, workers), processes=processes,
+                                   threads_per_worker=threads_per_worker,
+                                   dashboard_address=None)
+            client = Client(cluster)
+        else:
+            client = Client(scheduler)
+        try:
+            futures = [client.submit(run_chunk, spec, ch, pure=False) for ch in chunks]
+            for fut in as_completed(futures):
+                yield fut.result()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+    return execute
