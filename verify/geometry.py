@@ -65,6 +65,7 @@ __all__ = [
     "GeometryUnavailable",
     "feasibility_boundary",
     "geometry_results",
+    "maneuver_at",
 ]
 
 PAPER_MARGIN = 110.0  # [mm] section 5: "only from p = p_min + 110 mm it is possible to park"
@@ -268,7 +269,7 @@ class _Floats:
             env[reg] = float(f(env))
         return env
 
-    def at(self, d: float, p: float) -> _Q:
+    def at(self, d: float, p: float, *, with_switch: bool = True) -> _Q:
         sp = self.sp
         h = sp.W + d
         try:
@@ -285,7 +286,8 @@ class _Floats:
         gamma = math.atan2(p, r1 + r2 - h) if math.isfinite(r1 + r2) else math.nan
         regs = {r.name: float(env[r.name]) for r in sp.table.registers}
         regs["_h"] = h
-        return _Q(d, p, regs, admitted, s1, s2, r1, r2, gamma, self.switch(env))
+        sw = self.switch(env) if with_switch else None
+        return _Q(d, p, regs, admitted, s1, s2, r1, r2, gamma, sw)
 
     def exit_true(self, env: Mapping[str, float], heading: float) -> bool:
         e = dict(env)
@@ -299,7 +301,7 @@ class _Floats:
         """Heading [rad] in [0, pi/2] where the arc-1 exit guard first holds (scan, bisection)."""
         if not self.exits:
             return None
-        n = 2000
+        n = 400
         prev = 0.0
         if self.exit_true(env, 0.0):
             return 0.0
@@ -467,7 +469,8 @@ class _Run:
 
     # -- witnesses ---------------------------------------------------------------
 
-    def probe(self, d: float, p: float, confirm: Callable[[_Q], bool]) -> _Q | None:
+    def probe(self, d: float, p: float, confirm: Callable[[_Q], bool],
+              with_switch: bool = False) -> _Q | None:
         """The witness itself or a nearby point in the domain that the float replay confirms."""
         sp = self.sp
         cands = [(d, p)]
@@ -479,7 +482,7 @@ class _Run:
         for dd, pp in cands:
             dd = min(max(dd, sp.d_lo), sp.d_hi)
             pp = min(max(pp, sp.p_lo), sp.p_hi)
-            q = self.fl.at(dd, pp)
+            q = self.fl.at(dd, pp, with_switch=with_switch)
             if q.error is None and confirm(q):
                 return q
         return None
@@ -505,7 +508,8 @@ class _Run:
                           f"not decided: {out.reason}", severity=severity, seconds=out.seconds,
                           details=details)
         m = out.model or {}
-        q = self.probe(m.get("d", math.nan), m.get("p", math.nan), confirm)
+        q = self.probe(m.get("d", math.nan), m.get("p", math.nan), confirm,
+                       with_switch=rid == "geometry.switch")
         if q is None:
             return Result(rid, kind, Verdict.UNKNOWN, loc,
                           "z3 found a witness, but the plain-float replay does not confirm it "
@@ -656,9 +660,8 @@ class _Run:
             violated_msg=lambda q: (
                 f"the start guard admits d={q.d:.1f} mm, p={q.p:.1f} mm, where the arcs need "
                 f"{max(abs(q.steer1), abs(q.steer2)) * 180 / math.pi:.3f} deg of steering "
-                f"(limit {math.degrees(sp.theta_max):.3g} deg; "
-                f"R = {q.registers.get('R', math.nan):.2f}"
-                f" mm < R_min = {sp.l / self.tan_max:.2f} mm)"),
+                f"(limit {math.degrees(sp.theta_max):.3g} deg; arc radii {q.r1:.2f} and "
+                f"{q.r2:.2f} mm, R_min = {sp.l / self.tan_max:.2f} mm)"),
             confirm=lambda q: q.admitted and over(q), extra=extra, reason=why,
             predicted="the arcs need more steering than the limit",
         )
@@ -738,30 +741,55 @@ class _Run:
                           "inner side, r - W/2 from the centre"))
         # implied by the body parametrisation (docs/geometry.md, "hints")
         hints = [(X - ox) ** 2 + (Y - oy) ** 2 == rho2, rho2 <= r_out2]
-        body = [s * s + c * c == 1, s >= 0, c >= 0, sweep_end, u > -b, u < L - b, v > -w, v < w,
-                r > 0]
+        on_arc = [s * s + c * c == 1, s >= 0, c >= 0, sweep_end, r > 0]
+        body = [*on_arc, u > -b, u < L - b, v > -w, v < w]
+        # certificate 3 (extreme corner): for heading in [0, 90 deg] the body's extreme points
+        # are corners: min x = x_ref - b cos - W/2 sin, min y = y_ref - b sin - W/2 cos, ...
+        lb = rational(sp.L - sp.b)
+        ext = {"min_x": xr - b * c - w * s, "max_x": xr + lb * c + w * s,
+               "min_y": yr - b * s - w * c, "max_y": yr + lb * s + w * c}
+        if obstacle == "kerb":
+            if arc == 1 and self.tangent_proved:
+                # on arc 1 the lowest corner's y, -r + (r - W/2) cos a - b sin a, decreases with a
+                # (r >= W/2): its minimum is at the switch heading gamma
+                sg, cg = p / (sy.r1 + sy.r2), (sy.r1 + sy.r2 - h) / (sy.r1 + sy.r2)
+                certs.append(("lowest corner at M",
+                              z3.Or(r < w, -r + (r - w) * cg - b * sg < kerb_y),
+                              "the body's lowest corner descends monotonically along arc 1 and "
+                              "is still above the kerb at M"))
+            certs.append(("lowest corner", z3.And(*on_arc, ext["min_y"] < kerb_y),
+                          "the body's lowest corner stays above the kerb along the whole arc"))
+        else:
+            for key, side, cond in (("min_x", "right of the obstacle", ext["min_x"] < x1),
+                                    ("max_x", "left of the obstacle", ext["max_x"] > x0),
+                                    ("min_y", "above the obstacle", ext["min_y"] < y1),
+                                    ("max_y", "below the obstacle", ext["max_y"] > y0)):
+                certs.append((f"separating line ({key})", z3.And(*on_arc, cond),
+                              f"the body stays {side} along the whole arc"))
         why = _validity(sy, [sy.admitted], self.timeout_s)
         method = "direct"
         out: _Outcome | None = None
+        spent = 0.0
         for cname, fails, cwhy in certs:
-            co = _check([*sy.domain, *sy.tr.side, sy.admitted, fails], self.timeout_s,
+            co = _check([*sy.domain, *sy.tr.side, sy.admitted, fails], min(1.0, self.timeout_s),
                         {"d": sy.d, "p": sy.p})
+            spent += co.seconds
             if co.verdict is Verdict.PROVED:
-                out = replace(co, reason=f"z3: {cname} -- {cwhy}")
+                out = replace(co, reason=f"z3: {cname} -- {cwhy}", seconds=spent)
                 method = cname
                 break
         watch = {"d": sy.d, "p": sy.p, "sin_heading": s, "u": u, "v": v}
-        direct = [*sy.domain, *sy.tr.side, sy.admitted, *body, *hints, *inside]
-        spent = 0.0
-        for extra_hints in ([], box_hints) if out is None else ():
+        direct = [*sy.domain, *sy.tr.side, sy.admitted, *body, *inside]
+        attempts = [("direct", []), ("direct with radial hints", hints)]
+        if box_hints:
+            attempts.append(("direct with radial and box hints", [*hints, *box_hints]))
+        for aname, extra_hints in attempts:
             if out is not None and out.verdict is not Verdict.UNKNOWN:
-                break
-            if extra_hints is box_hints and not box_hints:
                 break
             o = _check([*direct, *extra_hints], self.timeout_s, watch)
             spent += o.seconds
             out = replace(o, seconds=spent)
-            method = "direct" + (" with box hints" if extra_hints else "")
+            method = aname
         assert out is not None
         fl = self.fl
 
@@ -846,7 +874,7 @@ _MODEL_NOTE = (
 
 def _admits(fl: _Floats, d: float) -> Callable[[float], bool]:
     def pred(p: float) -> bool:
-        return fl.at(d, p).admitted
+        return fl.at(d, p, with_switch=False).admitted
 
     return pred
 
@@ -862,7 +890,7 @@ def _margin_samples(run: _Run, arc: int, obstacle: str) -> dict[str, Any]:
         if ps is None:
             continue
         for p in (ps, sp.p_hi):
-            q = run.fl.at(d, p)
+            q = run.fl.at(d, p, with_switch=False)
             if q.error or not math.isfinite(q.gamma):
                 continue
             m = plane.closed_form(q.layout(sp), q.path())[f"{obstacle}.arc{arc}"]
@@ -871,7 +899,7 @@ def _margin_samples(run: _Run, arc: int, obstacle: str) -> dict[str, Any]:
     key = f"{obstacle}.arc{arc}"
     formula = ""
     if rows:
-        q = run.fl.at(rows[0]["d"], rows[0]["p"])
+        q = run.fl.at(rows[0]["d"], rows[0]["p"], with_switch=False)
         formula = plane.closed_form(q.layout(sp), q.path())[key].formula
     return {"closed_form": formula, "margins": rows, "touches": touches}
 
@@ -885,7 +913,7 @@ def _stop_samples(run: _Run) -> list[dict[str, Any]]:
         ps = _first(_admits(run.fl, d), sp.p_lo, sp.p_hi)
         if ps is None:
             continue
-        q = run.fl.at(d, ps)
+        q = run.fl.at(d, ps, with_switch=False)
         st = _step4_stop(run, q)
         if st is not None:
             out.append(st)
@@ -1038,10 +1066,10 @@ def feasibility_boundary(table: Table, d_values: Iterable[float], *,
     out_s, out_g, out_c, mono, binding = [], [], [], [], []
     for d in ds:
         def adm(p: float, d: float = float(d)) -> bool:
-            return fl.at(d, p).admitted
+            return fl.at(d, p, with_switch=False).admitted
 
         def clr(p: float, d: float = float(d)) -> bool:
-            q = fl.at(d, p)
+            q = fl.at(d, p, with_switch=False)
             return q.error is None and fl.clear(q)[0]
 
         def feas(p: float, d: float = float(d)) -> bool:
@@ -1126,7 +1154,7 @@ def _boundary_replay(run: _Run, bd: Boundary) -> list[dict[str, Any]]:
         for off in sp.cfg.replay_offsets:
             p = float(min(max(ps + off, sp.p_lo), sp.p_hi))
             d = float(bd.d[i])
-            q = run.fl.at(d, p)
+            q = run.fl.at(d, p, with_switch=False)
             ok, _ = run.fl.clear(q) if q.error is None else (False, {})
             says = ("refused by the start guard" if not q.admitted
                     else "clears" if ok else "collides")
@@ -1167,6 +1195,43 @@ def _simulate(sp: _Spec, d: float, p: float) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- entry
+
+
+def maneuver_at(table: Table, d: float, p: float, *,
+                config: GeometryConfig | None = None) -> dict[str, Any]:
+    """The table's maneuver at one (d, p), in plain floats (the replay arithmetic).
+
+    Parameters
+    ----------
+    table : Table
+    d, p : float
+        Lateral gap and gap length [mm].
+    config : GeometryConfig, optional
+
+    Returns
+    -------
+    dict
+        ``R`` (the latched register), ``R_eq5`` (Eq. 5), ``R_min``, ``p_min`` [mm],
+        ``admitted`` (start guard), ``steer1_deg``/``steer2_deg``, arc radii
+        ``r1``/``r2`` [mm], ``gamma_deg`` (tangent heading at M), ``switch_deg``
+        (where the arc-1 exit guard first holds), ``clear`` (no overlap along
+        either arc) and ``margins`` (closed-form clearances [mm]).
+    """
+    sp = _spec(table, config or GeometryConfig())
+    fl = _Floats(sp)
+    q = fl.at(d, p)
+    out = q.summary()
+    out["R_min"] = sp.l / math.tan(sp.theta_max)
+    out["p_min"] = sp.p_min
+    if q.error is None and math.isfinite(q.gamma):
+        ok, info = fl.clear(q)
+        out["clear"] = ok
+        out["margins"] = {k: v["margin"] for k, v in info.items() if isinstance(v, dict)}
+    else:
+        out["clear"] = False
+        out["margins"] = {}
+    return out
+
 
 
 def geometry_results(table: Table, *, replay: bool = True, timeout_s: float = 5.0,
