@@ -84,6 +84,13 @@ def read_source(source: str | os.PathLike[str]) -> tuple[str, str]:
     """Stage 0: ``(text, file name)`` of a rule file or bundled table name."""
     path = resolve_source(source)
     name = str(source)
+    if str(path) != name:  # a bundled table: name the file, so editors and SARIF can open it
+        try:
+            name = os.path.relpath(path)
+        except ValueError:  # another drive (Windows)
+            name = str(path)
+        if name.startswith(".."):
+            name = str(path)
     loc = Loc(name, 1, 1)
     if not path.exists():
         raise FileError("no such file", loc)

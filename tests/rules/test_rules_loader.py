@@ -60,7 +60,7 @@ def one_error(text: str) -> RuleError:
 def test_every_bundled_table_loads(name: str) -> None:
     path = rules.bundled_tables()[name]
     table = load(name)
-    assert table.file == name
+    assert Path(table.file).resolve() == Path(path).resolve()
     assert sum(s.initial for s in table.states) == 1
     assert any(s.final for s in table.states)
     assert collect_errors(path) == []
