@@ -621,6 +621,16 @@ class KernelController:
     def __init__(self, table: Table) -> None:
         self.kernel = BatchKernel(table)
         self.batch = self.kernel.init(0)
+        names: set[str] = set()
+        for tr in table.transitions:
+            names |= tr.guard.names()
+            for a in tr.assignments:
+                names |= a.expr.names()
+        for s in table.states:
+            for ex in s.outputs.values():
+                names |= ex.names()
+        #: inputs the table reads anywhere (the closed loop casts only these beams)
+        self.reads = frozenset(names & set(self.kernel.input_names))
 
     @property
     def state_names(self) -> tuple[str, ...]:

@@ -111,8 +111,8 @@ class BatchWorld:
 
     Attributes
     ----------
-    worlds : tuple of World
-        The source worlds (lane ``i`` is ``worlds[i]``).
+    worlds : ndarray of World
+        The source worlds (object array; lane ``i`` is ``worlds[i]``).
     seg_a, seg_e : ndarray, shape (n, M, 2)
         Obstacle edges per lane: start point [mm] and edge vector ``c - a``
         [mm], in the order of ``World.segments``; padding edges are
@@ -135,7 +135,7 @@ class BatchWorld:
         foremost x [mm]; NaN without a layout or without that car.
     """
 
-    worlds: tuple[World, ...]
+    worlds: NDArray[np.object_]
     seg_a: FloatArray
     seg_e: FloatArray
     poly: FloatArray
@@ -152,6 +152,11 @@ class BatchWorld:
     def n(self) -> int:
         """Number of lanes."""
         return len(self.worlds)
+
+    @property
+    def poly_t(self) -> FloatArray:
+        """``poly`` corner-major, shape ``(4, 2, n, K)`` (a view)."""
+        return np.asarray(self.poly.transpose(2, 3, 0, 1))
 
     @classmethod
     def from_worlds(cls, worlds: Sequence[World]) -> BatchWorld:
@@ -215,12 +220,15 @@ class BatchWorld:
                 front[i] = float(shapely.bounds(w.obstacle(lay.front_name).polygon)[0])
             if lay.rear_name in names:
                 rear[i] = float(shapely.bounds(w.obstacle(lay.rear_name).polygon)[2])
-        return cls(worlds, seg_a, seg_c - seg_a, poly, rect, box, n_obs, start, x_end, row_y,
+        warr = np.empty(n, dtype=object)
+        for i, w in enumerate(worlds):
+            warr[i] = w
+        return cls(warr, seg_a, seg_c - seg_a, poly, rect, box, n_obs, start, x_end, row_y,
                    front, rear)
 
     def take(self, idx: IntArray) -> BatchWorld:
-        """The lanes ``idx``."""
-        return BatchWorld(tuple(self.worlds[int(i)] for i in idx), self.seg_a[idx],
+        """The lanes ``idx`` (an integer array)."""
+        return BatchWorld(self.worlds[idx], self.seg_a[idx],
                           self.seg_e[idx], self.poly[idx], self.rect[idx], self.box[idx],
                           self.n_obstacles[idx], self.start[idx], self.x_end[idx],
                           self.row_y[idx], self.front_xmin[idx], self.rear_xmax[idx])
@@ -242,18 +250,19 @@ def cast_rays_lanes(origins: FloatArray, dirs: FloatArray, seg_a: FloatArray,
     ndarray, shape (n, R)
         Distance [mm] to the first edge hit, ``inf`` for none.
     """
-    ux = dirs[..., 0][..., None]  # (n, R, 1)
-    uy = dirs[..., 1][..., None]
-    ex = seg_e[:, None, :, 0]  # (n, 1, M)
-    ey = seg_e[:, None, :, 1]
-    wx = seg_a[:, None, :, 0] - origins[..., 0][..., None]  # (n, R, M)
-    wy = seg_a[:, None, :, 1] - origins[..., 1][..., None]
+    # edge-major layout (M, n, R): the reduction over edges is elementwise
+    ux = dirs[..., 0]  # (n, R)
+    uy = dirs[..., 1]
+    ex = seg_e[..., 0].T[:, :, None]  # (M, n, 1)
+    ey = seg_e[..., 1].T[:, :, None]
+    wx = seg_a[..., 0].T[:, :, None] - origins[..., 0]  # (M, n, R)
+    wy = seg_a[..., 1].T[:, :, None] - origins[..., 1]
     denom = ux * ey - uy * ex
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (wx * ey - wy * ex) / denom
         s = (wx * uy - wy * ux) / denom
     ok = (denom != 0) & (t >= 0) & (s >= 0) & (s <= 1)
-    return np.asarray(np.where(ok, t, np.inf).min(axis=-1), dtype=float)
+    return np.asarray(np.where(ok, t, np.inf).min(axis=0), dtype=float)
 
 
 def beam_geometry(vehicle: VehicleParams,
@@ -327,32 +336,20 @@ def _rect_of(verts: FloatArray) -> FloatArray | None:
     return np.array([centre[0], centre[1], c, s, n0 / 2, n1 / 2])
 
 
-def _min4(a: Sequence[FloatArray]) -> FloatArray:
-    return np.minimum(np.minimum(a[0], a[1]), np.minimum(a[2], a[3]))
-
-
-def _max4(a: Sequence[FloatArray]) -> FloatArray:
-    return np.maximum(np.maximum(a[0], a[1]), np.maximum(a[2], a[3]))
-
-
-def _one_way(corners: FloatArray, rect: FloatArray) -> tuple[FloatArray, BoolArray]:
-    """Smallest distance of ``corners (..., 4, 2)`` to ``rect (..., 6)`` and whether an axis
-    of ``rect`` separates them."""
-    cx, cy, c, s, hx, hy = (rect[..., j] for j in range(6))
-    qx = []
-    qy = []
-    for k in range(4):
-        dx = corners[..., k, 0] - cx
-        dy = corners[..., k, 1] - cy
-        qx.append(dx * c + dy * s)
-        qy.append(dy * c - dx * s)
-    d2 = []
-    for k in range(4):
-        ex = np.maximum(np.abs(qx[k]) - hx, 0.0)
-        ey = np.maximum(np.abs(qy[k]) - hy, 0.0)
-        d2.append(ex * ex + ey * ey)
-    sep = (_max4(qx) < -hx) | (_min4(qx) > hx) | (_max4(qy) < -hy) | (_min4(qy) > hy)
-    return _min4(d2), np.asarray(sep, dtype=bool)
+def _one_way(px: FloatArray, py: FloatArray, rect: FloatArray) -> tuple[FloatArray, BoolArray]:
+    """Squared distance of the nearest of the points ``(4, P)`` to the rectangles ``(P, 6)``,
+    and whether an axis of the rectangle separates it from the points."""
+    cx, cy, c, s, hx, hy = (rect[:, j] for j in range(6))
+    dx = px - cx
+    dy = py - cy
+    qx = dx * c + dy * s
+    qy = dy * c - dx * s
+    ex = np.maximum(np.abs(qx) - hx, 0.0)
+    ey = np.maximum(np.abs(qy) - hy, 0.0)
+    d2 = (ex * ex + ey * ey).min(axis=0)
+    sep = (qx.max(axis=0) < -hx) | (qx.min(axis=0) > hx) | (qy.max(axis=0) < -hy) \
+        | (qy.min(axis=0) > hy)
+    return np.asarray(d2, dtype=float), np.asarray(sep, dtype=bool)
 
 
 def rect_distance(ra: FloatArray, ca: FloatArray, rb: FloatArray, cb: FloatArray) -> FloatArray:
@@ -360,10 +357,10 @@ def rect_distance(ra: FloatArray, ca: FloatArray, rb: FloatArray, cb: FloatArray
 
     Parameters
     ----------
-    ra, rb : ndarray, shape (..., 6)
+    ra, rb : ndarray, shape (P, 6)
         Rectangles ``(cx, cy, cos, sin, hx, hy)`` [mm].
-    ca, cb : ndarray, shape (..., 4, 2)
-        Their corners [mm].
+    ca, cb : ndarray, shape (4, 2, P)
+        Their corners [mm], corner-major (``ca[k, 0]`` are the x of corner k).
 
     Notes
     -----
@@ -371,52 +368,61 @@ def rect_distance(ra: FloatArray, ca: FloatArray, rb: FloatArray, cb: FloatArray
     of them, so the distance is the smallest corner-to-rectangle distance
     both ways; overlap is decided by the four separating axes.
     """
-    da, sa = _one_way(ca, rb)
-    db, sb = _one_way(cb, ra)
+    da, sa = _one_way(ca[:, 0], ca[:, 1], rb)
+    db, sb = _one_way(cb[:, 0], cb[:, 1], ra)
     d = np.sqrt(np.minimum(da, db))
     return np.asarray(np.where(sa | sb, d, 0.0), dtype=float)
 
 
 def footprint_rects(x: FloatArray, y: FloatArray, phi: FloatArray,
                     vehicle: VehicleParams) -> tuple[FloatArray, FloatArray]:
-    """Footprints as rectangles ``(n, 6)`` and their corners ``(n, 4, 2)`` [mm]."""
+    """Footprints as rectangles ``(P, 6)`` and their corners ``(4, 2, P)`` [mm]."""
     c, s = np.cos(phi), np.sin(phi)
     off = vehicle.centre_offset
-    rect = np.stack([x + c * off, y + s * off, c, s, np.full_like(x, vehicle.L / 2),
-                     np.full_like(x, vehicle.W / 2)], axis=-1)
+    rect = np.empty((x.shape[0], 6))
+    rect[:, 0] = x + c * off
+    rect[:, 1] = y + s * off
+    rect[:, 2] = c
+    rect[:, 3] = s
+    rect[:, 4] = vehicle.L / 2
+    rect[:, 5] = vehicle.W / 2
     return rect, _corners_cs(x, y, c, s, vehicle)
 
 
 def _corners_cs(x: FloatArray, y: FloatArray, c: FloatArray, s: FloatArray,
                 vehicle: VehicleParams) -> FloatArray:
+    """Corners ``(4, 2, P)`` (as :meth:`VehicleParams.corners`, corner-major)."""
     hw = vehicle.W / 2
-    lx = np.array([-vehicle.b, vehicle.L - vehicle.b, vehicle.L - vehicle.b, -vehicle.b])
-    ly = np.array([-hw, -hw, hw, hw])
-    c2, s2 = c[..., None], s[..., None]
-    wx = x[..., None] + c2 * lx - s2 * ly
-    wy = y[..., None] + s2 * lx + c2 * ly
-    return np.stack([wx, wy], axis=-1)
+    lx = np.array([-vehicle.b, vehicle.L - vehicle.b, vehicle.L - vehicle.b, -vehicle.b])[:, None]
+    ly = np.array([-hw, -hw, hw, hw])[:, None]
+    out = np.empty((4, 2, x.shape[0]))
+    out[:, 0] = x + c * lx - s * ly
+    out[:, 1] = y + s * lx + c * ly
+    return out
 
 
 def footprint_corners(x: FloatArray, y: FloatArray, phi: FloatArray,
                       vehicle: VehicleParams) -> FloatArray:
     """Footprint corners ``(n, 4, 2)`` [mm] (as :meth:`VehicleParams.corners`)."""
-    return _corners_cs(x, y, np.cos(phi), np.sin(phi), vehicle)
+    return np.ascontiguousarray(
+        _corners_cs(x, y, np.cos(phi), np.sin(phi), vehicle).transpose(2, 0, 1))
 
 
 def pair_distances(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: VehicleParams,
                    world: BatchWorld, li: IntArray, oi: IntArray) -> FloatArray:
     """Exact distances [mm] of footprints ``li`` (poses given per pair) to obstacles ``oi``."""
     ra, ca = footprint_rects(x, y, phi, vehicle)
-    return rect_distance(ra, ca, world.rect[li, oi], world.poly[li, oi])
+    return rect_distance(ra, ca, world.rect[li, oi], world.poly_t[:, :, li, oi])
 
 
 def clearances(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: VehicleParams,
                world: BatchWorld) -> FloatArray:
     """Exact footprint-to-obstacle distances ``(n, K)`` [mm] (``inf`` for padding)."""
-    ra, ca = footprint_rects(x, y, phi, vehicle)
-    d = rect_distance(ra[:, None], ca[:, None], world.rect, world.poly)
-    pad = np.arange(world.rect.shape[1])[None, :] >= world.n_obstacles[:, None]
+    n, k = world.rect.shape[:2]
+    li = np.repeat(np.arange(n), k)
+    oi = np.tile(np.arange(k), n)
+    d = pair_distances(x[li], y[li], phi[li], vehicle, world, li, oi).reshape(n, k)
+    pad = np.arange(k)[None, :] >= world.n_obstacles[:, None]
     return np.asarray(np.where(pad, np.inf, d), dtype=float)
 
 
@@ -515,6 +521,10 @@ class BatchController(Protocol):
     def take(self, idx: IntArray) -> None:
         """Keep only the lanes ``idx`` (compaction)."""
         ...
+
+    # Optional: ``reads``, the set of reading names the controller ever reads;
+    # beams outside it are not cast (their readings are NaN, the noise draws
+    # are the same).
 
 
 # ------------------------------------------------------------------ result
@@ -626,6 +636,7 @@ def run_batch(
     seeds: Sequence[int | None] | None = None,
     sensors: SensorConfig | None = None,
     integrator: Literal["arc", "euler"] = "arc",
+    track_clearance: bool = True,
 ) -> BatchResult:
     """Drive ``controller``'s lanes, lane ``i`` in ``worlds[i]``, until every lane has ended.
 
@@ -648,6 +659,11 @@ def run_batch(
     sensors : SensorConfig, optional
         Sensor models (default datasheet values).
     integrator : {"arc", "euler"}
+    track_clearance : bool
+        Keep the exact minimum clearance per obstacle (as the reference). Off,
+        ``min_clearance`` holds only what the collision tiers computed (an
+        upper bound of the true minimum; exact below about 4 mm, where the
+        tiers look) and the run is faster; collision verdicts are unchanged.
 
     Returns
     -------
@@ -673,6 +689,16 @@ def run_batch(
         return res
     lidar, compass, odo = cfg.lidar, cfg.compass, cfg.odometer
     beams = cfg.beams
+    reads = getattr(controller, "reads", None)
+    cast_beams = tuple(b for b in beams if reads is None or b in reads)
+    cast_cols = np.array([beams.index(b) for b in cast_beams], dtype=np.int64)
+
+    def scan(x: FloatArray, y: FloatArray, phi: FloatArray, world: BatchWorld) -> FloatArray:
+        """Readings of all beams; beams the controller never reads are not cast (no return)."""
+        true = np.full((x.shape[0], len(beams)), np.inf)
+        if cast_beams:
+            true[:, cast_cols] = beam_ranges_lanes(x, y, phi, veh, world, cast_beams)
+        return lidar.measure(true, meas_rng)
     rng: _Presampled | None = None
     if noise:
         rng = _Presampled(list(seeds) if seeds is not None else [0] * n_all)
@@ -696,7 +722,7 @@ def run_batch(
     world = bw
 
     # initial scan, clearances and start collisions
-    ranges = lidar.measure(beam_ranges_lanes(x, y, phi, veh, world, beams), meas_rng)
+    ranges = scan(x, y, phi, world)
     scan_index = 1
     next_scan = scan_index * scan_period if scan_period is not None else 0.0
     clear = clearances(x, y, phi, veh, world)
@@ -843,12 +869,13 @@ def run_batch(
         k += 1
         t = k * dt
         if scan_period is None or t >= next_scan - 1e-9:
-            ranges = lidar.measure(beam_ranges_lanes(x, y, phi, veh, world, beams), meas_rng)
+            ranges = scan(x, y, phi, world)
             if scan_period is not None:
                 scan_index += 1
                 next_scan = scan_index * scan_period
         lower = lower1
-        need = alive[:, None] & (lower1 < min_clear)
+        need = alive[:, None] & (lower1 < min_clear) if track_clearance else \
+            np.zeros_like(lower1, dtype=bool)
         if d1_exact is not None:
             li, oi, d1 = d1_exact
             lower[li, oi] = d1

@@ -186,12 +186,14 @@ class BatchRun:
             collision=collision, error=error, seed=self.scenarios[i].seed, trace=None)
 
 
-def simulate_batch(table: Table, scenarios: Sequence[Scenario]) -> BatchRun:
+def simulate_batch(table: Table, scenarios: Sequence[Scenario], *,
+                   track_clearance: bool = True) -> BatchRun:
     """Run ``table`` on every scenario with the batch kernel (see the module docstring).
 
     Scenarios are grouped by ``(noise, dt)``; each group is one
     :func:`sim.batch.run_batch` call. Scenarios with faults are run by
-    :func:`verify.closedloop.simulate`.
+    :func:`verify.closedloop.simulate`. ``track_clearance=False`` skips the
+    exact minimum-clearance bookkeeping (see :func:`sim.batch.run_batch`).
     """
     scs = tuple(scenarios)
     n = len(scs)
@@ -215,7 +217,7 @@ def simulate_batch(table: Table, scenarios: Sequence[Scenario]) -> BatchRun:
         kc = KernelController(table)
         sub = run_batch(kc, [w for i in idx if (w := worlds[i]) is not None], vehicle=veh, dt=dt,
                         t_max=[scs[i].t_max for i in idx], noise=noise,
-                        seeds=[scs[i].seed for i in idx])
+                        seeds=[scs[i].seed for i in idx], track_clearance=track_clearance)
         rec = kc.record()
         ia = np.asarray(idx)
         for name in ("kind", "time_s", "x", "y", "phi", "state", "last_fired", "first_change_t",
