@@ -4,7 +4,13 @@
 # early at SR3 <= s: the car ends about 4 deg from parallel. This table plans
 # the S over q = p - s instead (F' leaves the safety distance s behind the car),
 # ends step 4 when the heading is back to parallel (SR3 <= s / 2 stays as a
-# safety stop, with priority), and requires R >= R_min for the planned S. Our readings of the paper's geometry are in DESIGN.md:
+# safety stop, with priority), and requires R >= R_min for the planned S.
+# Two more changes make it robust to sensor noise: d is the mean of two
+# independent laser readings of the front car's side (SF1 where the gap ends,
+# SR1 at I), and the arcs end after the planned arc length R * asin(q / 2R) on
+# the odometer instead of on the compass heading (a noisy heading crosses its
+# threshold early: with the 0.5 deg compass about 1 in 13 noisy runs missed the
+# in-row criterion). Our readings of the paper's geometry are in DESIGN.md:
 # mm, s, rad inside; x along the kerb, y to the left; reference = rear-axle
 # centre; steer > 0 turns left; the parked row and the kerb are on the right.
 table: corrected
@@ -61,9 +67,10 @@ registers:
   x_gap: {init: 0, range: [-1000000, 1000000], unit: mm, doc: "odometer where the gap began"}
   p: {init: 0, range: [0, 2000000], unit: mm, doc: "measured gap length (step 1)"}
   d: {init: 0, range: [-130, 3870], unit: mm, doc: "lateral gap to the parked row, from SR1 (step 2)"}
+  d1: {init: 0, range: [-130, 3870], unit: mm, doc: "lateral gap seen by SF1 where the gap ends (step 1)"}
   q: {init: 0, range: [-1000000, 2000000], unit: mm, doc: "planned S length p - s (step 2)"}
   R: {init: 0, range: [0, 1000000000000], unit: mm, doc: "turning radius of Eq. 5 over q (step 2)"}
-  phi0: {init: 0, range: [-180 deg, 180 deg], unit: rad, doc: "heading at I (step 2)"}
+  o_I: {init: 0, range: [-1000000, 1000000], unit: mm, doc: "odometer at I"}
 
 outputs:
   speed: {range: [-v_max, v_max], unit: mm/s}
@@ -121,17 +128,17 @@ transitions:
     from: MEASURE
     to: POSITION
     when: SF1 <= d_min + W and odometer - x_gap >= p_min
-    set: {p: odometer - x_gap}
+    set: {p: odometer - x_gap, d1: SF1 - W / 2}
     step: "step 1: an object ends the gap; the counter meets Eq. 1, a space is found"
   - id: S2.stop
     from: POSITION
     to: PLAN
     when: SR1 <= d_min + W
     set:
-      d: SR1 - W / 2
+      d: (d1 + SR1 - W / 2) / 2
       q: p - s
       R: ((W + d)**2 + q**2) / (4 * (W + d))
-      phi0: heading
+      o_I: odometer
     step: "step 2: SR1 detects the obstacle that stopped the counter; stop; Eq. 5 with p - s"
   - id: S3.go
     from: PLAN
@@ -146,8 +153,8 @@ transitions:
   - id: S3.at-M
     from: ARC1
     to: ARC2
-    when: heading - phi0 >= asin(q / (2 * R))
-    step: "step 3: phi >= asin(q / 2R), the vehicle is near M of the planned S"
+    when: o_I - odometer >= R * asin(q / (2 * R))
+    step: "step 3 (corrected): the arc length R asin(q / 2R) to M of the planned S is driven"
   - id: S4.too-close
     from: ARC2
     to: CENTRE
@@ -156,8 +163,8 @@ transitions:
   - id: S4.parallel
     from: ARC2
     to: CENTRE
-    when: heading - phi0 <= 0
-    step: "step 4 (corrected): the heading is back to parallel at F'"
+    when: o_I - odometer >= 2 * R * asin(q / (2 * R))
+    step: "step 4 (corrected): the second arc is driven, the heading is back to parallel at F'"
   - id: S5.centred
     from: CENTRE
     to: PARKED
