@@ -474,7 +474,8 @@ def build_table(root: Node, file: str) -> tuple[Table, list[RuleError]]:
         arcs_node = node.get("arcs")
         arcs = tuple(_text(a) for a in arcs_node.items) if isinstance(arcs_node, SeqNode) else ()
         maneuver = Maneuver(_text(node.get("start")), (arcs[0], arcs[1]),
-                            _text(node.get("gap")), _text(node.get("lateral")), node.loc)
+                            _text(node.get("gap")), _text(node.get("lateral")), node.loc,
+                            _text(node.get("length")))
 
     table = Table(
         id=_text(root.get("table")),
@@ -579,7 +580,7 @@ def validate_table(table: Table, root: Node | None = None) -> list[RuleError]:
             if arc not in names:
                 errors.append(SemanticError(
                     f"unknown state '{arc}'{did_you_mean(arc, names)}", m.loc, "maneuver.arcs"))
-        for role, reg in (("gap", m.gap), ("lateral", m.lateral)):
+        for role, reg in (("gap", m.gap), ("lateral", m.lateral), ("length", m.planned)):
             if reg not in regs:
                 errors.append(SemanticError(
                     f"unknown register '{reg}'{did_you_mean(reg, regs)}", m.loc,

@@ -155,6 +155,9 @@ class Maneuver:
         States driving the first and the second arc.
     gap, lateral : str
         Registers holding p and d [mm].
+    length : str
+        Register holding the planned length of the S along the kerb [mm]: the S of
+        Eq. 5 ends at F = (-length, -(W + d)). The gap register unless declared.
     """
 
     start: str
@@ -162,6 +165,12 @@ class Maneuver:
     gap: str
     lateral: str
     loc: Loc
+    length: str = ""
+
+    @property
+    def planned(self) -> str:
+        """The register of the planned S length (``length``, else ``gap``)."""
+        return self.length or self.gap
 
 
 @dataclass(frozen=True)

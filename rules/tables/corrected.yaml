@@ -176,6 +176,7 @@ maneuver:                      # roles for the geometry obligations of Eq. 1 and
   arcs: [ARC1, ARC2]           # step 3 and step 4 arcs
   gap: p                       # measured gap length [mm]
   lateral: d                   # lateral distance to the parked row [mm]
+  length: q                    # the S is planned over q = p - s (F' leaves s behind the car)
 
 invariants:
   - id: steer-limit
