@@ -102,6 +102,8 @@ KIND_NAMES: tuple[str, ...] = ("parked", "collision", "refused", "timeout", "con
 _FAR = 1e12  # padding coordinate [mm]: padded segments and obstacles are never met
 _TOL = 0.05  # the reference check_step tolerance [mm]
 _BAND = 2 * _TOL  # margin [mm] within which the reference decides
+#: a pose whose clearance bound is within this [mm] of the minimum so far is not evaluated
+_CLEAR_EPS = 1e-9
 
 
 # ------------------------------------------------------------------ geometry
@@ -426,6 +428,110 @@ def clearances(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: VehiclePa
     return np.asarray(np.where(pad, np.inf, d), dtype=float)
 
 
+# ------------------------------------------------------------------ clearances
+class _ClearanceLog:
+    """Deferred exact minimum clearances: poses logged with lower bounds, resolved in bulk.
+
+    A logged pair ``(lane, obstacle)`` at a pose carries a lower bound ``lo``
+    of its exact clearance there and the lane's cumulative reach ``c`` (the
+    sum of the steps' reaches up to that pose, so two poses of a lane differ
+    in clearance by at most the difference of their ``c``). :meth:`flush`
+    sorts each group's poses in time and resolves them coarse to fine: it
+    computes the exact distance (:func:`pair_distances`) of every ``m``-th
+    pose still open and of each group's lowest bound, lowers the group's
+    minimum, raises every other pose's bound to what its evaluated (or
+    bounded) grid neighbours imply, ``b_j - |c_k - c_j|``, and drops the poses
+    whose bound is not below the minimum (they cannot lower it). The last
+    level evaluates every pose left. The result is the exact minimum over
+    all logged poses, the same number the per-step evaluation gives.
+    """
+
+    #: slack [mm] taken off the Lipschitz bounds against rounding of the sums of reaches
+    SLACK = 1e-7
+
+    #: logged pairs that trigger a flush
+    LIMIT = 250_000
+
+    def __init__(self, world: BatchWorld, vehicle: VehicleParams, minima: FloatArray,
+                 limit: int | None = None, levels: tuple[int, ...] = (32, 8, 2)) -> None:
+        self.world = world
+        self.vehicle = vehicle
+        self.minima = minima  # (n_all, K), updated in place
+        self.k = minima.shape[1]
+        self.limit = self.LIMIT if limit is None else limit
+        self.levels = levels
+        self.parts: list[tuple[NDArray[Any], ...]] = []
+        self.size = 0
+        self.evaluated = 0
+
+    def add(self, lanes: IntArray, obs: IntArray, x: FloatArray, y: FloatArray,
+            phi: FloatArray, lo: FloatArray, c: FloatArray) -> bool:
+        """Log pairs; returns whether the log was flushed (the minima changed)."""
+        self.parts.append((lanes * self.k + obs, x, y, phi, lo, c))
+        self.size += lanes.shape[0]
+        if self.size >= self.limit:
+            self.flush()
+            return True
+        return False
+
+    def flush(self) -> None:
+        """Resolve every logged pose into :attr:`minima`."""
+        if not self.parts:
+            return
+        g, x, y, phi, b, c = (np.concatenate(a) for a in zip(*self.parts, strict=True))
+        self.parts, self.size = [], 0
+        flat = self.minima.reshape(-1)
+        keep = np.flatnonzero(b < flat[g] - _CLEAR_EPS)
+        if keep.size == 0:
+            return
+        # group by pair, in time order (the log is appended in time order)
+        keep = keep[np.argsort(g[keep], kind="stable")]
+        g, x, y, phi, b, c = g[keep], x[keep], y[keep], phi[keep], b[keep], c[keep]
+        p = g.shape[0]
+        pos = np.arange(p)
+        head = np.ones(p, dtype=bool)
+        head[1:] = g[1:] != g[:-1]
+        start = np.maximum.accumulate(np.where(head, pos, 0))
+        rank = pos - start
+        last = np.empty(p, dtype=np.int64)  # last position of each pose's group
+        ends = np.flatnonzero(np.append(head[1:], True))
+        last[:] = np.repeat(ends, np.diff(np.append(-1, ends)))
+        # each group's lowest bound first: often the minimum, which rules out the rest
+        best = np.full(flat.shape[0], np.inf)
+        np.minimum.at(best, g, b)
+        idx = np.flatnonzero(b == best[g])
+        idx = idx[np.append(True, g[idx][1:] != g[idx][:-1])]  # one per group (ties)
+        b[idx] = self._exact(flat, g[idx], x[idx], y[idx], phi[idx])
+        is_open = b < flat[g] - _CLEAR_EPS  # not evaluated and not ruled out
+        is_open[idx] = False
+        for m in self.levels:
+            if not is_open.any():
+                return
+            idx = np.flatnonzero(is_open & (rank % m == 0))
+            if idx.size:
+                b[idx] = self._exact(flat, g[idx], x[idx], y[idx], phi[idx])
+                is_open[idx] = False
+            # bounds from the grid neighbours (evaluated: exact; else their bound)
+            prev = pos - rank % m
+            nxt = np.minimum(prev + m, last)
+            with np.errstate(invalid="ignore"):
+                bp = b[prev] - (c - c[prev]) - self.SLACK
+                bn = b[nxt] - (c[nxt] - c) - self.SLACK
+            np.maximum(b, bp, out=b, where=is_open)
+            np.maximum(b, bn, out=b, where=is_open)
+            is_open &= b < flat[g] - _CLEAR_EPS
+        idx = np.flatnonzero(is_open)
+        self._exact(flat, g[idx], x[idx], y[idx], phi[idx])
+
+    def _exact(self, flat: FloatArray, g: IntArray, x: FloatArray, y: FloatArray,
+               phi: FloatArray) -> FloatArray:
+        li, oi = np.divmod(g, self.k)
+        d = pair_distances(x, y, phi, self.vehicle, self.world, li, oi)
+        np.minimum.at(flat, g, d)
+        self.evaluated += d.shape[0]
+        return d
+
+
 # ------------------------------------------------------------------ noise
 class _Presampled:
     """Per-lane standard normals pre-drawn from each lane's own generator.
@@ -726,8 +832,11 @@ def run_batch(
     scan_index = 1
     next_scan = scan_index * scan_period if scan_period is not None else 0.0
     clear = clearances(x, y, phi, veh, world)
-    min_clear = clear.copy()
+    res.min_clearance[:] = clear  # the exact minima (global lanes); see _ClearanceLog
+    min_clear = clear.copy()  # per running lane: an upper bound of its exact minimum so far
     lower = clear.copy()  # a lower bound of the current clearance per (lane, obstacle)
+    creach = np.zeros(n_all)  # per lane, the sum of the steps' reaches (see _ClearanceLog)
+    log = _ClearanceLog(bw, veh, res.min_clearance) if track_clearance else None
 
     def retire(mask: BoolArray, kind: int, t_end: FloatArray | float) -> None:
         ids = lane[mask]
@@ -739,7 +848,6 @@ def run_batch(
         res.state[ids] = state[mask]
         res.last_fired[ids] = last_fired[mask]
         res.first_change_t[ids] = first_change[mask]
-        res.min_clearance[ids] = min_clear[mask]
 
     start_hit = np.asarray((clear <= 0.0).any(axis=1), dtype=bool)
     if start_hit.any():
@@ -771,6 +879,7 @@ def run_batch(
             n_steps, steer_prev = n_steps[keep], steer_prev[keep]
             first_change, last_fired, state = first_change[keep], last_fired[keep], state[keep]
             ranges, min_clear, lower = ranges[keep], min_clear[keep], lower[keep]
+            creach = creach[keep]
             world = world.take(keep)
             controller.take(keep)
             if rng is not None:
@@ -824,6 +933,7 @@ def run_batch(
         ds = np.abs(v) * dt
         dphi = np.abs(phi1 - phi)
         reach = ds + r_max * dphi
+        creach = creach + reach
         cand = alive[:, None] & (lower <= (reach + _BAND + 1e-6)[:, None])
         fb1 = footprint_boxes(x1, y1, phi1, veh)
         lower1 = box_distance(fb1, world.box)
@@ -857,7 +967,7 @@ def run_batch(
                 x[i], y[i], phi[i] = p.x, p.y, p.phi
                 cc = clearances(x[i:i + 1], y[i:i + 1], phi[i:i + 1], veh, world.take(
                     np.array([i])))[0]
-                min_clear[i] = np.minimum(min_clear[i], cc)
+                res.min_clearance[gi] = np.minimum(res.min_clearance[gi], cc)
                 one = np.zeros(n, dtype=bool)
                 one[i] = True
                 retire(one, COLLISION, contact.t)
@@ -873,25 +983,32 @@ def run_batch(
             if scan_period is not None:
                 scan_index += 1
                 next_scan = scan_index * scan_period
-        lower = lower1
-        need = alive[:, None] & (lower1 < min_clear) if track_clearance else \
-            np.zeros_like(lower1, dtype=bool)
+        # lower bound of the new clearance: the boxes, or the old bound less the reach
+        lower = np.maximum(lower1, lower - reach[:, None], out=lower1)
         if d1_exact is not None:
             li, oi, d1 = d1_exact
             lower[li, oi] = d1
-            np.minimum.at(min_clear, (li, oi), np.where(alive[li], d1, np.inf))
-            need[li, oi] = False
-        if need.any():
-            li, oi = np.nonzero(need)
-            d = pair_distances(x[li], y[li], phi[li], veh, world, li, oi)
-            lower[li, oi] = d
-            min_clear[li, oi] = np.minimum(min_clear[li, oi], d)
+            d1a = np.where(alive[li], d1, np.inf)
+            np.minimum.at(min_clear, (li, oi), d1a)
+            np.minimum.at(res.min_clearance, (lane[li], oi), d1a)
+        if log is not None:
+            # a pose whose lower bound is not below the minimum so far cannot lower it
+            need = lower < min_clear - _CLEAR_EPS
+            need &= alive[:, None]
+            if d1_exact is not None:
+                need[d1_exact[0], d1_exact[1]] = False
+            if need.any():
+                li, oi = np.nonzero(need)
+                if log.add(lane[li], oi, x[li], y[li], phi[li], lower[li, oi], creach[li]):
+                    min_clear = res.min_clearance[lane]
         # -- 6. end of road -----------------------------------------------------------
         out = alive & (x > world.x_end)
         if out.any():
             retire(out, REFUSED, t)
             alive &= ~out
         res.ticks[lane] = k
+    if log is not None:
+        log.flush()
     res.reference_checks = ref_checks
     final_metrics_lanes(res, bw, veh)
     return res

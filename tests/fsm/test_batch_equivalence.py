@@ -118,3 +118,14 @@ def test_timeout_and_faults() -> None:
     assert batch.kind(0) == "timeout"
     assert 1 in batch.reference and batch.outcome(1) is batch.reference[1]
     _assert_same("paper", [short])
+
+
+def test_clearance_log_flushed_mid_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The deferred minimum clearances, flushed every few steps, still equal the reference's."""
+    from sim import batch as sim_batch
+
+    monkeypatch.setattr(sim_batch._ClearanceLog, "LIMIT", 7)
+    scenarios = [Scenario(65.0, 900.0), Scenario(65.0, 1100.0),
+                 Scenario(40.0, 1000.0, world={"rear_misalign": (10.0, 0.04)})]
+    _assert_same("paper", scenarios)
+    _assert_same("paper-full-lock", scenarios)
