@@ -189,6 +189,7 @@ class _CTransition:
     guard_fails: Callable[[Env], Any]
     assigns: tuple[tuple[str, Callable[[Env], Any], Callable[[Env], Any]], ...]
     reads: tuple[int, ...]  # indices of the inputs read (guard and assignments)
+    may_fail: bool = True  # the guard contains a partial operation
 
 
 @dataclass(frozen=True)
@@ -330,6 +331,7 @@ class BatchKernel:
                 tuple((a.register, compile_numpy(a.expr), compile_failure(a.expr))
                       for a in tr.assignments),
                 tuple(sorted(in_index[n] for n in reads if n in in_index)),
+                can_fail(tr.guard),
             )
             self._el_guard[code] = element(f"transition {tr.id} guard")
             for a in tr.assignments:
@@ -381,6 +383,14 @@ class BatchKernel:
                     self._dynamic.add(k)
                     self._dynamic_out.add((k, o))
         self._const_bad = self._const_fail[0] | self._const_fail[1]
+        read: set[int] = set()
+        for ct in compiled_tr.values():
+            read |= set(ct.reads)
+        for cs in self._states:
+            for *_, rd in cs.outputs:
+                read |= set(rd)
+        #: indices of the inputs the table reads anywhere (only those are range-checked)
+        self._read_inputs = tuple(sorted(read))
 
     # ------------------------------------------------------------------ api
     def init(self, n: int, lanes: IntArray | None = None) -> BatchState:
@@ -419,53 +429,70 @@ class BatchKernel:
         """
         n = bs.n
         inputs: dict[str, FloatArray] = {}
-        missing: list[BoolArray] = []
-        for name, (lo, hi) in zip(self.input_names, self._domains, strict=True):
+        for name in self.input_names:
             if name not in readings:
                 raise ValueError(f"missing input '{name}' (table {self.table.id})")
-            v = np.asarray(readings[name], dtype=float)
-            if v.shape != (n,):
-                v = np.broadcast_to(v, (n,)).astype(float)
+            v = readings[name]
+            if not (type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,)):
+                v = np.asarray(v, dtype=float)
+                if v.shape != (n,):
+                    v = np.broadcast_to(v, (n,)).astype(float)
             inputs[name] = v
-            with np.errstate(invalid="ignore"):
-                missing.append(~((v >= lo) & (v <= hi)))
         running = bs.status == RUNNING
         source = bs.state.copy()
         fired = np.full(n, NONE, dtype=np.int64)
         failed = np.zeros(n, dtype=bool)
         regs = bs.registers
         with np.errstate(all="ignore"):
+            # no reading: NaN or outside the declared range (only the inputs the table reads)
+            missing: dict[int, BoolArray] = {}
+            for r in self._read_inputs:
+                v = inputs[self.input_names[r]]
+                lo, hi = self._domains[r]
+                m = v >= lo
+                m &= v <= hi
+                missing[r] = ~m
+            miss_of: dict[tuple[int, ...], BoolArray | None] = {}
+            # every lane's values at once (guards are evaluated on all lanes, masked by state)
+            env: dict[str, Any] = dict(self.constants)
+            env.update(inputs)
+            env.update(regs)
             # -- transitions, per occupied state --------------------------------
             occupied = np.bincount(source[running], minlength=len(self._states))
             for cs in self._states:
                 if not cs.outgoing or occupied[cs.index] == 0:
                     continue
-                idx = (np.arange(n) if occupied[cs.index] == n
-                       else np.flatnonzero(running & (source == cs.index)))
-                full = idx.size == n
-                env = self._env(cs.names_in, None if full else idx, inputs, regs)
-                pending = np.ones(idx.size, dtype=bool)
+                pending = source == cs.index
+                pending &= running
                 for ct in cs.outgoing:
-                    enabled = pending.copy()
-                    for r in ct.reads:
-                        miss = missing[r]
-                        enabled &= ~(miss if full else miss[idx])
-                    if not enabled.any():
+                    mo = miss_of.get(ct.reads, False)
+                    if mo is False:
+                        mo = None
+                        for r in ct.reads:
+                            mo = missing[r] if mo is None else (mo | missing[r])
+                        miss_of[ct.reads] = mo
+                    enabled = pending if mo is None else pending & ~mo
+                    if mo is not None and not enabled.any():
                         continue
-                    bad = enabled & _mask(ct.guard_fails(env), idx.size)
-                    true = enabled & ~bad & _mask(ct.guard(env), idx.size)
-                    if bad.any():
-                        failed[idx[bad]] = True
-                        bs.error[idx[bad]] = self._el_guard[ct.code]
+                    if ct.may_fail:
+                        bad = enabled & _mask(ct.guard_fails(env), n)
+                        true = enabled & ~bad & _mask(ct.guard(env), n)
+                        if bad.any():
+                            sel_bad = np.flatnonzero(bad)
+                            failed[sel_bad] = True
+                            bs.error[sel_bad] = self._el_guard[ct.code]
+                            pending = pending & ~bad
+                    else:
+                        true = enabled & _mask(ct.guard(env), n)
                     if true.any():
-                        sel = idx[true]
+                        sel = np.flatnonzero(true)
                         ok = self._assign(bs, ct, sel, inputs, failed)
                         sel = sel[ok]
                         fired[sel] = ct.code
                         bs.state[sel] = ct.target
-                    pending &= ~(true | bad)
-                    if not pending.any():
-                        break
+                        pending = pending & ~true
+                        if not pending.any():
+                            break
             # -- outputs of the state after the step ------------------------------
             live = ~failed & (bs.status != ERROR)
             st = bs.state
@@ -480,46 +507,50 @@ class BatchKernel:
                     failed[sel] = True
                     for i in sel:
                         bs.error[i] = self._el_out[(int(st[i]), oname)]
-            live_states = np.bincount(st[live], minlength=len(self._states))
-            for cs in self._states:
-                if cs.index not in self._dynamic or live_states[cs.index] == 0:
-                    continue
-                idx = np.flatnonzero(live & (st == cs.index))
-                env = self._env(cs.names_out, idx, inputs, regs)
-                for oname, fn, fails, reads in cs.outputs:
-                    if (cs.index, oname) not in self._dynamic_out:
+            if self._dynamic:
+                live_states = np.bincount(st[live], minlength=len(self._states))
+                env.update(regs)  # the registers after the step
+                for k in self._dynamic:
+                    if live_states[k] == 0:
                         continue
-                    bad = _mask(fails(env), idx.size)
-                    for r in reads:
-                        bad = bad | missing[r][idx]
-                    val = np.broadcast_to(np.asarray(fn(env), dtype=float), (idx.size,))
-                    out_arr[oname][idx] = val
-                    if bad.any():
-                        sel = idx[bad]
-                        new_fail = sel[~failed[sel]]
-                        failed[new_fail] = True
-                        bs.error[new_fail] = self._el_out[(cs.index, oname)]
-                    nf = ~bad & ~np.isfinite(val)
-                    if nf.any():
-                        sel = idx[nf]
-                        sel = sel[~failed[sel]]
-                        failed[sel] = True
-                        nonfinite[sel] = True
-                        bs.error[sel] = self._el_out[(cs.index, oname)]
+                    cs = self._states[k]
+                    in_k = st == k
+                    in_k &= live
+                    for oname, fn, fails, reads in cs.outputs:
+                        if (k, oname) not in self._dynamic_out:
+                            continue
+                        bad = in_k & _mask(fails(env), n)
+                        for r in reads:
+                            bad |= in_k & missing[r]
+                        val = np.broadcast_to(np.asarray(fn(env), dtype=float), (n,))
+                        np.copyto(out_arr[oname], val, where=in_k)
+                        if bad.any():
+                            new_fail = bad & ~failed
+                            failed |= new_fail
+                            bs.error[new_fail] = self._el_out[(k, oname)]
+                        nf = in_k & ~bad & ~np.isfinite(val)
+                        if nf.any():
+                            nf &= ~failed
+                            failed |= nf
+                            nonfinite |= nf
+                            bs.error[nf] = self._el_out[(k, oname)]
         # a failed lane keeps its pre-tick state (what the closed loop reports),
         # except for a non-finite output, which the loop sees after the step
-        revert = failed & ~nonfinite
-        bs.state[revert] = source[revert]
-        fired[revert] = NONE
-        bs.status[failed] = ERROR
-        bs.status[(bs.status == RUNNING) & self._final_mask[bs.state]] = FINAL
+        if failed.any():
+            revert = failed & ~nonfinite
+            bs.state[revert] = source[revert]
+            fired[revert] = NONE
+            bs.status[failed] = ERROR
+            speed[failed] = np.nan
+            steer[failed] = np.nan
+        done = self._final_mask[bs.state]
+        done &= bs.status == RUNNING
+        bs.status[done] = FINAL
         rec = np.flatnonzero(fired != NONE)
         if rec.size:
             bs.events.append((bs.lane[rec], np.full(rec.size, bs.tick, dtype=np.int64),
                               fired[rec]))
         bs.tick += 1
-        speed[failed] = np.nan
-        steer[failed] = np.nan
         return StepOutput(speed, steer, fired, failed, nonfinite)
 
     # ------------------------------------------------------------- helpers

@@ -481,7 +481,15 @@ class _ClearanceLog:
         g, x, y, phi, b, c = (np.concatenate(a) for a in zip(*self.parts, strict=True))
         self.parts, self.size = [], 0
         flat = self.minima.reshape(-1)
-        keep = np.flatnonzero(b < flat[g] - _CLEAR_EPS)
+        # each group's lowest bound first: often the minimum, which rules out the rest
+        best = np.full(flat.shape[0], np.inf)
+        np.minimum.at(best, g, b)
+        first = np.flatnonzero(b == best[g])
+        first = first[np.unique(g[first], return_index=True)[1]]  # one per group (ties)
+        self._exact(flat, g[first], x[first], y[first], phi[first])
+        open_ = b < flat[g] - _CLEAR_EPS
+        open_[first] = False
+        keep = np.flatnonzero(open_)
         if keep.size == 0:
             return
         # group by pair, in time order (the log is appended in time order)
@@ -493,17 +501,9 @@ class _ClearanceLog:
         head[1:] = g[1:] != g[:-1]
         start = np.maximum.accumulate(np.where(head, pos, 0))
         rank = pos - start
-        last = np.empty(p, dtype=np.int64)  # last position of each pose's group
         ends = np.flatnonzero(np.append(head[1:], True))
-        last[:] = np.repeat(ends, np.diff(np.append(-1, ends)))
-        # each group's lowest bound first: often the minimum, which rules out the rest
-        best = np.full(flat.shape[0], np.inf)
-        np.minimum.at(best, g, b)
-        idx = np.flatnonzero(b == best[g])
-        idx = idx[np.append(True, g[idx][1:] != g[idx][:-1])]  # one per group (ties)
-        b[idx] = self._exact(flat, g[idx], x[idx], y[idx], phi[idx])
-        is_open = b < flat[g] - _CLEAR_EPS  # not evaluated and not ruled out
-        is_open[idx] = False
+        last = np.repeat(ends, np.diff(np.append(-1, ends)))  # last position of the group
+        is_open = np.ones(p, dtype=bool)  # not evaluated and not ruled out
         for m in self.levels:
             if not is_open.any():
                 return
