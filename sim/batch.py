@@ -135,6 +135,9 @@ class BatchWorld:
     row_y, front_xmin, rear_xmax : ndarray, shape (n,)
         Paper layout: parked-row centre y, front car's rearmost x, rear car's
         foremost x [mm]; NaN without a layout or without that car.
+    edges_t : ndarray, shape (4, M, n)
+        ``seg_a`` x, y and ``seg_e`` x, y edge-major and contiguous (the ray
+        casting's layout); filled from ``seg_a``, ``seg_e`` when not given.
     """
 
     worlds: NDArray[np.object_]
@@ -149,6 +152,16 @@ class BatchWorld:
     row_y: FloatArray
     front_xmin: FloatArray
     rear_xmax: FloatArray
+    edges_t: FloatArray = field(default_factory=lambda: np.zeros((4, 0, 0)))
+
+    def __post_init__(self) -> None:
+        if self.edges_t.shape[1:] != self.seg_a.shape[1::-1]:
+            et = np.empty((4, self.seg_a.shape[1], self.seg_a.shape[0]))
+            et[0] = self.seg_a[..., 0].T
+            et[1] = self.seg_a[..., 1].T
+            et[2] = self.seg_e[..., 0].T
+            et[3] = self.seg_e[..., 1].T
+            object.__setattr__(self, "edges_t", et)
 
     @property
     def n(self) -> int:
@@ -233,7 +246,8 @@ class BatchWorld:
         return BatchWorld(self.worlds[idx], self.seg_a[idx],
                           self.seg_e[idx], self.poly[idx], self.rect[idx], self.box[idx],
                           self.n_obstacles[idx], self.start[idx], self.x_end[idx],
-                          self.row_y[idx], self.front_xmin[idx], self.rear_xmax[idx])
+                          self.row_y[idx], self.front_xmin[idx], self.rear_xmax[idx],
+                          self.edges_t[:, :, idx])
 
 
 def cast_rays_lanes(origins: FloatArray, dirs: FloatArray, seg_a: FloatArray,
@@ -282,7 +296,11 @@ def beam_ranges_lanes(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: Ve
     """True ranges [mm] of the named beams, every lane against its own world.
 
     The per-lane counterpart of :func:`sim.sensors.beam_ranges_np` (same
-    formulas, so the same numbers as :func:`sim.sensors.true_ranges`).
+    formulas, so the same numbers as :func:`sim.sensors.true_ranges`, and as
+    :func:`cast_rays_lanes`). Beams of one scanner share the origin terms
+    (``w = a - o`` and ``cross(w, e)``), beams of one direction the
+    denominator; the ``denom != 0`` test is implied (``s = x / 0`` is never
+    in [0, 1]).
 
     Returns
     -------
@@ -290,14 +308,57 @@ def beam_ranges_lanes(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: Ve
         ``inf`` where the beam hits nothing.
     """
     mx, my, ang = beam_geometry(vehicle, names)
-    c = np.cos(phi)[:, None]
-    s = np.sin(phi)[:, None]
-    ox = x[:, None] + c * mx - s * my
-    oy = y[:, None] + s * mx + c * my
-    a = phi[:, None] + ang
-    origins = np.stack([ox, oy], axis=-1)
-    dirs = np.stack([np.cos(a), np.sin(a)], axis=-1)
-    return cast_rays_lanes(origins, dirs, world.seg_a, world.seg_e)
+    n = x.shape[0]
+    out = np.empty((n, len(names)))
+    ax, ay, ex, ey = world.edges_t  # (M, n) each
+    m = ax.shape[0]
+    if n == 0 or m == 0:
+        out[:] = np.inf
+        return out
+    c = np.cos(phi)
+    s = np.sin(phi)
+    origin: dict[tuple[float, float], tuple[FloatArray, FloatArray, FloatArray]] = {}
+    denoms: dict[float, tuple[FloatArray, FloatArray, FloatArray]] = {}
+    t = np.empty((m, n))
+    sv = np.empty((m, n))
+    tmp = np.empty((m, n))
+    ok = np.empty((m, n), dtype=bool)
+    ok2 = np.empty((m, n), dtype=bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for j in range(len(names)):
+            key = (float(mx[j]), float(my[j]))
+            if key not in origin:
+                ox = x + c * mx[j] - s * my[j]
+                oy = y + s * mx[j] + c * my[j]
+                wx = ax - ox
+                wy = ay - oy
+                nt = wx * ey
+                nt -= wy * ex  # cross(w, e)
+                origin[key] = (wx, wy, nt)
+            wx, wy, nt = origin[key]
+            if float(ang[j]) not in denoms:
+                a = phi + ang[j]
+                ux = np.cos(a)
+                uy = np.sin(a)
+                den = ux * ey
+                np.multiply(uy, ex, out=tmp)
+                den -= tmp  # cross(u, e)
+                denoms[float(ang[j])] = (ux, uy, den)
+            ux, uy, den = denoms[float(ang[j])]
+            np.divide(nt, den, out=t)
+            np.multiply(wx, uy, out=sv)
+            np.multiply(wy, ux, out=tmp)
+            sv -= tmp
+            sv /= den  # cross(w, u) / cross(u, e)
+            np.greater_equal(t, 0.0, out=ok)
+            np.greater_equal(sv, 0.0, out=ok2)
+            ok &= ok2
+            np.less_equal(sv, 1.0, out=ok2)
+            ok &= ok2
+            np.logical_not(ok, out=ok)
+            t[ok] = np.inf
+            t.min(axis=0, out=out[:, j])
+    return out
 
 
 def footprint_boxes(x: FloatArray, y: FloatArray, phi: FloatArray,
