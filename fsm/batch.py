@@ -53,7 +53,7 @@ Example
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -177,6 +177,49 @@ def compile_failure(e: Expr) -> Callable[[Env], Any]:
 
         return cond
     raise TypeError(f"unknown expression node {type(e).__name__}")
+
+
+def fold_constants(e: Expr, constants: Mapping[str, float]) -> Expr:
+    """``e`` with every sub-expression that reads only constants replaced by its value.
+
+    Only sub-expressions whose evaluation does not fail are folded, and their
+    value is computed by :func:`rules.evaluate.compile_numpy` on the same
+    scalars the kernel would pass every tick, so the folded expression gives
+    bit-identical results (and the same failures, see :func:`compile_failure`).
+    """
+    if isinstance(e, (Num, BoolLit)):
+        return e
+    if isinstance(e, Name):
+        if e.kind != "const" and e.id in constants and e.kind not in ("input", "register"):
+            return Num(e.loc, float(constants[e.id]))
+        return e
+    if isinstance(e, Unary):
+        new: Expr = replace(e, operand=fold_constants(e.operand, constants))
+    elif isinstance(e, (Binary, Compare)):
+        new = replace(e, left=fold_constants(e.left, constants),
+                      right=fold_constants(e.right, constants))
+    elif isinstance(e, BoolOp):
+        new = replace(e, values=tuple(fold_constants(v, constants) for v in e.values))
+    elif isinstance(e, Call):
+        new = replace(e, args=tuple(fold_constants(a, constants) for a in e.args))
+    elif isinstance(e, Cond):
+        new = replace(e, test=fold_constants(e.test, constants),
+                      body=fold_constants(e.body, constants),
+                      orelse=fold_constants(e.orelse, constants))
+    else:
+        raise TypeError(f"unknown expression node {type(e).__name__}")
+    if any(not (isinstance(n, (Num, BoolLit)) or (isinstance(n, Name) and n.kind == "const"))
+           for n in new.walk() if not n.children()):
+        return new
+    if isinstance(new, (BoolOp, Cond)):
+        return new  # keep the boolean structure (no speed to gain)
+    with np.errstate(all="ignore"):
+        if bool(compile_failure(new)({})):
+            return new  # the failure is the kernel's to report
+        val = compile_numpy(new)({})
+    if new.type == "bool":
+        return BoolLit(e.loc, bool(val))
+    return Num(e.loc, float(val))
 
 
 # ------------------------------------------------------------------- compiled
@@ -325,13 +368,15 @@ class BatchKernel:
         compiled_tr: dict[str, _CTransition] = {}
         for code, tr in enumerate(table.transitions):
             reads = tr.guard.names() | {n for a in tr.assignments for n in a.expr.names()}
+            guard = fold_constants(tr.guard, self.constants)
             compiled_tr[tr.id] = _CTransition(
-                code, tr.id, sindex[tr.target], compile_numpy(tr.guard),
-                compile_failure(tr.guard),
-                tuple((a.register, compile_numpy(a.expr), compile_failure(a.expr))
+                code, tr.id, sindex[tr.target], compile_numpy(guard),
+                compile_failure(guard),
+                tuple((a.register, compile_numpy(fold_constants(a.expr, self.constants)),
+                       compile_failure(fold_constants(a.expr, self.constants)))
                       for a in tr.assignments),
                 tuple(sorted(in_index[n] for n in reads if n in in_index)),
-                can_fail(tr.guard),
+                can_fail(guard),
             )
             self._el_guard[code] = element(f"transition {tr.id} guard")
             for a in tr.assignments:
@@ -342,7 +387,8 @@ class BatchKernel:
             for o in OUTPUTS:
                 ex = s.outputs[o]
                 self._el_out[(sindex[s.name], o)] = element(f"state {s.name} {o}")
-                out.append((o, compile_numpy(ex), compile_failure(ex),
+                fx = fold_constants(ex, self.constants)
+                out.append((o, compile_numpy(fx), compile_failure(fx),
                             tuple(sorted(in_index[n] for n in ex.names() if n in in_index))))
             outgoing = tuple(compiled_tr[t.id] for t in table.outgoing(s.name))
             names_in: set[str] = set()
@@ -391,6 +437,8 @@ class BatchKernel:
                 read |= set(rd)
         #: indices of the inputs the table reads anywhere (only those are range-checked)
         self._read_inputs = tuple(sorted(read))
+        self._read_lo = np.array([[self._domains[r][0]] for r in self._read_inputs], dtype=float)
+        self._read_hi = np.array([[self._domains[r][1]] for r in self._read_inputs], dtype=float)
 
     # ------------------------------------------------------------------ api
     def init(self, n: int, lanes: IntArray | None = None) -> BatchState:
@@ -446,12 +494,13 @@ class BatchKernel:
         with np.errstate(all="ignore"):
             # no reading: NaN or outside the declared range (only the inputs the table reads)
             missing: dict[int, BoolArray] = {}
-            for r in self._read_inputs:
-                v = inputs[self.input_names[r]]
-                lo, hi = self._domains[r]
-                m = v >= lo
-                m &= v <= hi
-                missing[r] = ~m
+            if self._read_inputs:
+                vals = np.stack([inputs[self.input_names[r]] for r in self._read_inputs])
+                ok_in = vals >= self._read_lo
+                ok_in &= vals <= self._read_hi
+                np.logical_not(ok_in, out=ok_in)
+                for j, r in enumerate(self._read_inputs):
+                    missing[r] = ok_in[j]
             miss_of: dict[tuple[int, ...], BoolArray | None] = {}
             # every lane's values at once (guards are evaluated on all lanes, masked by state)
             env: dict[str, Any] = dict(self.constants)
