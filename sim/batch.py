@@ -185,40 +185,47 @@ class BatchWorld:
         """
         worlds = tuple(worlds)
         n = len(worlds)
-        segs = [w.segments for w in worlds]
-        m = max([s.count for s in segs] + [1])
-        seg_a = np.full((n, m, 2), _FAR)
-        seg_c = np.full((n, m, 2), _FAR)
-        polys: list[list[FloatArray]] = []
-        for i, (w, s) in enumerate(zip(worlds, segs, strict=True)):
-            seg_a[i, : s.count] = s.a
-            seg_c[i, : s.count] = s.c
-            verts = []
-            for o in w.obstacles:
-                g = o.polygon
-                vv = np.asarray(g.exterior.coords, dtype=float)[:-1] \
-                    if g.geom_type == "Polygon" and not len(g.interiors) else np.zeros((0, 2))
-                if _rect_of(vv) is None:
-                    raise ValueError(f"obstacle {o.name!r} is not a rectangle; "
-                                     "the batch loop needs rectangular obstacles")
-                verts.append(vv)
-            polys.append(verts)
-        k = max([len(p) for p in polys] + [1])
+        counts = np.array([len(w.obstacles) for w in worlds], dtype=np.int64)
+        k = max(int(counts.max()) if n else 0, 1)
+        geoms = [o.polygon for w in worlds for o in w.obstacles]
+        names_all = [o.name for w in worlds for o in w.obstacles]
+        n_geo = len(geoms)
+        verts = np.zeros((n_geo, 4, 2))
+        ok = np.zeros(n_geo, dtype=bool)
+        if n_geo:
+            garr = np.asarray(geoms, dtype=object)
+            simple = (shapely.get_type_id(garr) == 3) & (shapely.get_num_interior_rings(garr) == 0)
+            ring = shapely.get_exterior_ring(np.where(simple, garr, None))
+            nc = np.where(simple, shapely.get_num_coordinates(ring), 0)
+            ok = simple & (nc == 5)
+            if ok.any():
+                coords = shapely.get_coordinates(ring[ok]).reshape(-1, 5, 2)
+                verts[ok] = coords[:, :4]
+        rect_all, is_rect = _rects_of(verts)
+        bad = np.flatnonzero(~(ok & is_rect))
+        if bad.size:
+            raise ValueError(f"obstacle {names_all[int(bad[0])]!r} is not a rectangle; "
+                             "the batch loop needs rectangular obstacles")
+        # obstacle slots: lane i's obstacles first, far-away unit squares after
+        lane_of = np.repeat(np.arange(n), counts)
+        slot = np.arange(n_geo) - np.repeat(np.cumsum(counts) - counts, counts)
         poly = np.full((n, k, 4, 2), _FAR)
         poly[..., 1, 0] += 1.0
         poly[..., 2, :] += 1.0
         poly[..., 3, 1] += 1.0
-        n_obs = np.zeros(n, dtype=np.int64)
-        for i, verts in enumerate(polys):
-            n_obs[i] = len(verts)
-            for j, vv in enumerate(verts):
-                poly[i, j] = vv
-        rect = np.zeros((n, k, 6))
-        for i in range(n):
-            for j in range(k):
-                r = _rect_of(poly[i, j])
-                assert r is not None
-                rect[i, j] = r
+        poly[lane_of, slot] = verts
+        n_obs = counts
+        rect, _ = _rects_of(poly.reshape(-1, 4, 2))
+        rect = rect.reshape(n, k, 6)
+        rect[lane_of, slot] = rect_all
+        # edges as World.segments has them (exterior rings in order), padding degenerate
+        m = max(4 * k, 1)
+        seg_a = np.full((n, m, 2), _FAR)
+        seg_c = np.full((n, m, 2), _FAR)
+        sa = seg_a.reshape(n, k, 4, 2)
+        sc = seg_c.reshape(n, k, 4, 2)
+        sa[lane_of, slot] = verts
+        sc[lane_of, slot] = np.roll(verts, -1, axis=1)
         box = np.concatenate([poly.min(axis=2), poly.max(axis=2)], axis=-1)
         start = np.array([[w.start.x, w.start.y, w.start.phi] for w in worlds]).reshape(n, 3)
         x_end = np.array([w.x_end for w in worlds], dtype=float)
@@ -232,9 +239,9 @@ class BatchWorld:
             row_y[i] = lay.row_y
             names = w.names
             if lay.front_name in names:
-                front[i] = float(shapely.bounds(w.obstacle(lay.front_name).polygon)[0])
+                front[i] = float(poly[i, names.index(lay.front_name), :, 0].min())
             if lay.rear_name in names:
-                rear[i] = float(shapely.bounds(w.obstacle(lay.rear_name).polygon)[2])
+                rear[i] = float(poly[i, names.index(lay.rear_name), :, 0].max())
         warr = np.empty(n, dtype=object)
         for i, w in enumerate(worlds):
             warr[i] = w
@@ -381,6 +388,26 @@ def box_distance(fb: FloatArray, ob: FloatArray) -> FloatArray:
     gx = np.maximum(gx, 0.0)
     gy = np.maximum(gy, 0.0)
     return np.asarray(np.sqrt(gx * gx + gy * gy), dtype=float)
+
+
+def _rects_of(verts: FloatArray) -> tuple[FloatArray, BoolArray]:
+    """:func:`_rect_of` of many quadrilaterals ``(P, 4, 2)``: rectangles ``(P, 6)``, valid mask."""
+    v0, v1, v2, v3 = (verts[:, j] for j in range(4))
+    e0 = v1 - v0
+    e1 = v2 - v1
+    n0 = np.hypot(e0[:, 0], e0[:, 1])
+    n1 = np.hypot(e1[:, 0], e1[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dot = e0[:, 0] * e1[:, 0] + e0[:, 1] * e1[:, 1]
+        valid = (n0 > 0) & (n1 > 0) & (np.abs(dot) <= 1e-9 * n0 * n1)
+        valid &= np.abs(v3 - v0 - e1).max(axis=1) <= 1e-9 * np.maximum(n0, n1)
+        out = np.empty((verts.shape[0], 6))
+        out[:, :2] = verts.mean(axis=1)
+        out[:, 2] = e0[:, 0] / n0
+        out[:, 3] = e0[:, 1] / n0
+        out[:, 4] = n0 / 2
+        out[:, 5] = n1 / 2
+    return out, np.asarray(valid, dtype=bool)
 
 
 def _rect_of(verts: FloatArray) -> FloatArray | None:
