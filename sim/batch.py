@@ -195,8 +195,10 @@ class BatchWorld:
         if n_geo:
             garr = np.asarray(geoms, dtype=object)
             simple = (shapely.get_type_id(garr) == 3) & (shapely.get_num_interior_rings(garr) == 0)
-            ring = shapely.get_exterior_ring(np.where(simple, garr, None))
-            nc = np.where(simple, shapely.get_num_coordinates(ring), 0)
+            ring = np.full(n_geo, None, dtype=object)
+            ring[simple] = shapely.get_exterior_ring(garr[simple])
+            nc = np.zeros(n_geo, dtype=np.int64)
+            nc[simple] = shapely.get_num_coordinates(ring[simple])
             ok = simple & (nc == 5)
             if ok.any():
                 coords = shapely.get_coordinates(ring[ok]).reshape(-1, 5, 2)
