@@ -266,6 +266,10 @@ class BatchState:
         Ticks stepped so far (the same for all lanes).
     events : list of tuple of ndarray
         ``(lane, tick, code)`` of every fired transition, appended per tick.
+    cache, cached : ndarray
+        Last values ``(2, n)`` of the outputs that are not constants and
+        read no input (see :meth:`BatchKernel.step`), and whether they are
+        those of the lane's current state and registers.
     """
 
     lane: IntArray
@@ -275,6 +279,14 @@ class BatchState:
     error: IntArray
     tick: int = 0
     events: list[tuple[IntArray, IntArray, IntArray]] = field(default_factory=list)
+    cache: FloatArray = field(default_factory=lambda: np.zeros((len(OUTPUTS), 0)))
+    cached: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+    def __post_init__(self) -> None:
+        n = self.lane.shape[0]
+        if self.cache.shape != (len(OUTPUTS), n):
+            self.cache = np.full((len(OUTPUTS), n), np.nan)
+            self.cached = np.zeros(n, dtype=bool)
 
     @property
     def n(self) -> int:
@@ -285,7 +297,8 @@ class BatchState:
         """The lanes ``idx`` (a compaction); events are shared, not filtered."""
         return BatchState(self.lane[idx], self.state[idx],
                           {k: v[idx] for k, v in self.registers.items()},
-                          self.status[idx], self.error[idx], self.tick, self.events)
+                          self.status[idx], self.error[idx], self.tick, self.events,
+                          self.cache[:, idx], self.cached[idx])
 
     def record(self) -> dict[int, list[tuple[int, int]]]:
         """Fired transitions per original lane: ``lane -> [(tick, code), ...]`` in order."""
@@ -429,6 +442,15 @@ class BatchKernel:
                     self._dynamic.add(k)
                     self._dynamic_out.add((k, o))
         self._const_bad = self._const_fail[0] | self._const_fail[1]
+        #: dynamic outputs, per state: any, per output, and whether they read inputs
+        self._dynamic_order = tuple(sorted(self._dynamic))
+        self._dyn_state = np.array([k in self._dynamic for k in range(n_s)], dtype=bool)
+        self._dyn_out_state = tuple(
+            np.array([(k, o) in self._dynamic_out for k in range(n_s)], dtype=bool)
+            for o in OUTPUTS)
+        self._dyn_inputs = np.array(
+            [any((k, o) in self._dynamic_out and rd for o, _, _, rd in states[k].outputs)
+             for k in range(n_s)], dtype=bool)
         read: set[int] = set()
         for ct in compiled_tr.values():
             read |= set(ct.reads)
@@ -557,32 +579,8 @@ class BatchKernel:
                     for i in sel:
                         bs.error[i] = self._el_out[(int(st[i]), oname)]
             if self._dynamic:
-                live_states = np.bincount(st[live], minlength=len(self._states))
-                env.update(regs)  # the registers after the step
-                for k in self._dynamic:
-                    if live_states[k] == 0:
-                        continue
-                    cs = self._states[k]
-                    in_k = st == k
-                    in_k &= live
-                    for oname, fn, fails, reads in cs.outputs:
-                        if (k, oname) not in self._dynamic_out:
-                            continue
-                        bad = in_k & _mask(fails(env), n)
-                        for r in reads:
-                            bad |= in_k & missing[r]
-                        val = np.broadcast_to(np.asarray(fn(env), dtype=float), (n,))
-                        np.copyto(out_arr[oname], val, where=in_k)
-                        if bad.any():
-                            new_fail = bad & ~failed
-                            failed |= new_fail
-                            bs.error[new_fail] = self._el_out[(k, oname)]
-                        nf = in_k & ~bad & ~np.isfinite(val)
-                        if nf.any():
-                            nf &= ~failed
-                            failed |= nf
-                            nonfinite |= nf
-                            bs.error[nf] = self._el_out[(k, oname)]
+                self._dynamic_outputs(bs, st, live, fired, failed, nonfinite, out_arr,
+                                      inputs, missing)
         # a failed lane keeps its pre-tick state (what the closed loop reports),
         # except for a non-finite output, which the loop sees after the step
         if failed.any():
@@ -603,6 +601,59 @@ class BatchKernel:
         return StepOutput(speed, steer, fired, failed, nonfinite)
 
     # ------------------------------------------------------------- helpers
+    def _dynamic_outputs(self, bs: BatchState, st: IntArray, live: BoolArray, fired: IntArray,
+                         failed: BoolArray, nonfinite: BoolArray,
+                         out_arr: dict[str, FloatArray], inputs: Mapping[str, FloatArray],
+                         missing: Mapping[int, BoolArray]) -> None:
+        """Outputs that are not constants, in the lanes whose state has such outputs.
+
+        An output that reads no input depends only on the lane's state and
+        registers, which change only when the lane fires a transition: it is
+        evaluated then (or when not cached yet) and kept in ``bs.cache``
+        between (same value, same failure verdict as evaluating it every
+        tick). Outputs that read inputs are evaluated every tick.
+        """
+        in_dyn = self._dyn_state[st]
+        in_dyn &= live
+        if not in_dyn.any():
+            return
+        need = ~bs.cached | (fired != NONE) | self._dyn_inputs[st]
+        need &= in_dyn
+        if need.any():
+            idx = np.flatnonzero(need)
+            st_idx = st[idx]
+            for k in self._dynamic_order:
+                sub = idx[st_idx == k] if len(self._dynamic_order) > 1 else idx
+                if sub.size == 0:
+                    continue
+                cs = self._states[k]
+                env = self._env(cs.names_out, sub, inputs, bs.registers)
+                for j, (oname, fn, fails, reads) in enumerate(cs.outputs):
+                    if (k, oname) not in self._dynamic_out:
+                        continue
+                    bad = np.array(_mask(fails(env), sub.size))
+                    for r in reads:
+                        bad |= missing[r][sub]
+                    val = np.broadcast_to(np.asarray(fn(env), dtype=float), (sub.size,))
+                    bs.cache[j, sub] = val
+                    if bad.any():
+                        sel = sub[bad]
+                        new_fail = sel[~failed[sel]]
+                        failed[new_fail] = True
+                        bs.error[new_fail] = self._el_out[(k, oname)]
+                    nf = ~bad & ~np.isfinite(val)
+                    if nf.any():
+                        sel = sub[nf]
+                        sel = sel[~failed[sel]]
+                        failed[sel] = True
+                        nonfinite[sel] = True
+                        bs.error[sel] = self._el_out[(k, oname)]
+            bs.cached[idx] = True
+        for j, oname in enumerate(OUTPUTS):
+            where = self._dyn_out_state[j][st]
+            where &= in_dyn
+            np.copyto(out_arr[oname], bs.cache[j], where=where)
+
     def _env(self, names: frozenset[str], idx: IntArray | None,
              inputs: Mapping[str, FloatArray], regs: Mapping[str, FloatArray]) -> dict[str, Any]:
         env: dict[str, Any] = {}
