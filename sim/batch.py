@@ -138,6 +138,9 @@ class BatchWorld:
     edges_t : ndarray, shape (4, M, n)
         ``seg_a`` x, y and ``seg_e`` x, y edge-major and contiguous (the ray
         casting's layout); filled from ``seg_a``, ``seg_e`` when not given.
+    obox : ndarray, shape (4, n, K)
+        ``box`` component-major, ``inf`` for padding obstacles (tier 1's
+        layout); filled from ``box`` when not given.
     """
 
     worlds: NDArray[np.object_]
@@ -153,8 +156,14 @@ class BatchWorld:
     front_xmin: FloatArray
     rear_xmax: FloatArray
     edges_t: FloatArray = field(default_factory=lambda: np.zeros((4, 0, 0)))
+    obox: FloatArray = field(default_factory=lambda: np.zeros((4, 0, 0)))
 
     def __post_init__(self) -> None:
+        if self.obox.shape[1:] != self.box.shape[:2]:
+            ob = np.ascontiguousarray(self.box.transpose(2, 0, 1))
+            pad = np.arange(self.box.shape[1])[None, :] >= self.n_obstacles[:, None]
+            ob[:, pad] = np.inf
+            object.__setattr__(self, "obox", ob)
         if self.edges_t.shape[1:] != self.seg_a.shape[1::-1]:
             et = np.empty((4, self.seg_a.shape[1], self.seg_a.shape[0]))
             et[0] = self.seg_a[..., 0].T
@@ -256,7 +265,7 @@ class BatchWorld:
                           self.seg_e[idx], self.poly[idx], self.rect[idx], self.box[idx],
                           self.n_obstacles[idx], self.start[idx], self.x_end[idx],
                           self.row_y[idx], self.front_xmin[idx], self.rear_xmax[idx],
-                          self.edges_t[:, :, idx])
+                          self.edges_t[:, :, idx], self.obox[:, idx])
 
 
 def cast_rays_lanes(origins: FloatArray, dirs: FloatArray, seg_a: FloatArray,
@@ -381,6 +390,31 @@ def footprint_boxes(x: FloatArray, y: FloatArray, phi: FloatArray,
     hx = ac * (vehicle.L / 2) + as_ * (vehicle.W / 2)
     hy = as_ * (vehicle.L / 2) + ac * (vehicle.W / 2)
     return np.stack([cx - hx, cy - hy, cx + hx, cy + hy], axis=-1)
+
+
+def box_lower_bounds(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: VehicleParams,
+                     world: BatchWorld) -> FloatArray:
+    """Lower bounds ``(n, K)`` [mm] of the clearances: footprint box to obstacle box.
+
+    :func:`box_distance` of :func:`footprint_boxes` (up to rounding), ``inf``
+    for padding obstacles, in fewer array operations.
+    """
+    c, s = np.cos(phi), np.sin(phi)
+    off = vehicle.centre_offset
+    cx = (x + c * off)[:, None]
+    cy = (y + s * off)[:, None]
+    np.abs(c, out=c)
+    np.abs(s, out=s)
+    hx = (c * (vehicle.L / 2) + s * (vehicle.W / 2))[:, None]
+    hy = (s * (vehicle.L / 2) + c * (vehicle.W / 2))[:, None]
+    x0, y0, x1, y1 = world.obox
+    gx = np.maximum(x0 - cx, cx - x1)
+    gx -= hx
+    np.maximum(gx, 0.0, out=gx)
+    gy = np.maximum(y0 - cy, cy - y1)
+    gy -= hy
+    np.maximum(gy, 0.0, out=gy)
+    return np.asarray(np.hypot(gx, gy, out=gx), dtype=float)
 
 
 def box_distance(fb: FloatArray, ob: FloatArray) -> FloatArray:
@@ -958,17 +992,20 @@ def run_batch(
 
     ref_checks = 0
     alive = ~start_hit
+    thr = min_clear - _CLEAR_EPS  # a pose is logged when its bound is below this
     k = 0
+    v_max, theta_max = veh.v_max, veh.theta_max
     while True:
         # -- compaction ------------------------------------------------------
         if not alive.all():
+            res.ticks[lane[~alive]] = k
             keep = np.flatnonzero(alive)
             if keep.size == 0:
                 break
             lane, x, y, phi, s_meas = lane[keep], x[keep], y[keep], phi[keep], s_meas[keep]
             n_steps, steer_prev = n_steps[keep], steer_prev[keep]
             first_change, last_fired, state = first_change[keep], last_fired[keep], state[keep]
-            ranges, min_clear, lower = ranges[keep], min_clear[keep], lower[keep]
+            ranges, thr, lower = ranges[keep], thr[keep], lower[keep]
             creach = creach[keep]
             world = world.take(keep)
             controller.take(keep)
@@ -977,6 +1014,7 @@ def run_batch(
             checkers = {}
         n = lane.shape[0]
         alive = np.ones(n, dtype=bool)
+        some_dead = False  # whether a lane ended in this step (else alive is all True)
         t = k * dt
         # -- 1. controller tick ----------------------------------------------------
         readings: dict[str, FloatArray] = {b: ranges[:, j] for j, b in enumerate(beams)}
@@ -990,48 +1028,61 @@ def run_batch(
         cmd = controller.step(readings, t)
         new_state = np.asarray(controller.states, dtype=np.int64)
         fired = np.asarray(cmd.fired, dtype=np.int64)
-        last_fired = np.where(fired >= 0, fired, last_fired)
-        changed = (new_state != state) & np.isnan(first_change)
+        np.copyto(last_fired, fired, where=fired >= 0)
+        changed = new_state != state
+        changed &= np.isnan(first_change)
         first_change[changed] = t
         state = new_state.copy()
         speed = np.asarray(cmd.speed, dtype=float)
         steer = np.asarray(cmd.steer, dtype=float)
-        failed = np.asarray(cmd.failed, dtype=bool) | ~(np.isfinite(speed) & np.isfinite(steer))
-        finished = ~failed & np.asarray(controller.finished, dtype=bool)
+        failed = np.isfinite(speed)
+        failed &= np.isfinite(steer)
+        np.logical_not(failed, out=failed)
+        failed |= np.asarray(cmd.failed, dtype=bool)
+        finished = np.asarray(controller.finished, dtype=bool) & ~failed
         if failed.any():
             retire(failed, CONTROLLER_ERROR, t)
+            alive &= ~failed
+            some_dead = True
         if finished.any():
             retire(finished, PARKED, t)
-        alive &= ~(failed | finished)
+            alive &= ~finished
+            some_dead = True
         # -- 2. timeout ----------------------------------------------------------------
-        over = alive & (k >= n_steps)
+        over = k >= n_steps
         if over.any():
-            retire(over, TIMEOUT, t)
-            alive &= ~over
-        if not alive.any():
+            over &= alive
+            if over.any():
+                retire(over, TIMEOUT, t)
+                alive &= ~over
+                some_dead = True
+        if some_dead and not alive.any():
             continue
         # -- 3. limits and motion -------------------------------------------------
-        v = np.clip(np.where(alive, speed, 0.0), -veh.v_max, veh.v_max)
-        th = np.where(alive, steer, 0.0)
+        if some_dead:
+            v = np.where(alive, speed, 0.0)
+            th = np.where(alive, steer, 0.0)
+        else:
+            v, th = speed, steer
+        v = np.minimum(np.maximum(v, -v_max), v_max)  # np.clip, without its overhead
         if veh.steer_rate_max is not None:
             dmax = veh.steer_rate_max * dt
             has_prev = ~np.isnan(steer_prev)
             th = np.where(has_prev, np.clip(th, steer_prev - dmax, steer_prev + dmax), th)
-        th = np.clip(th, -veh.theta_max, veh.theta_max)
+        th = np.minimum(np.maximum(th, -theta_max), theta_max)
         x1, y1, phi1 = step_np(x, y, phi, v, th, dt, veh.l)
         # -- 4. collisions ------------------------------------------------------------
-        ds = np.abs(v) * dt
-        dphi = np.abs(phi1 - phi)
-        reach = ds + r_max * dphi
+        reach = np.abs(phi1 - phi)
+        reach *= r_max
+        reach += np.abs(v) * dt
         creach = creach + reach
-        cand = alive[:, None] & (lower <= (reach + _BAND + 1e-6)[:, None])
-        fb1 = footprint_boxes(x1, y1, phi1, veh)
-        lower1 = box_distance(fb1, world.box)
-        pad = np.arange(k_obs)[None, :] >= world.n_obstacles[:, None]
-        lower1[pad] = np.inf
-        decide = np.zeros(n, dtype=bool)  # lanes for the reference check
+        cand = lower <= (reach + (_BAND + 1e-6))[:, None]
+        if some_dead:
+            cand &= alive[:, None]
+        lower1 = box_lower_bounds(x1, y1, phi1, veh, world)
         d1_exact = None
         if cand.any():
+            decide = np.zeros(n, dtype=bool)  # lanes for the reference check
             li, oi = np.nonzero(cand)
             d0 = pair_distances(x[li], y[li], phi[li], veh, world, li, oi)
             d1 = pair_distances(x1[li], y1[li], phi1[li], veh, world, li, oi)
@@ -1039,7 +1090,6 @@ def run_batch(
             close = meet1 | (np.maximum(d0, d1) - reach[li] <= _BAND)
             decide[li[close]] = True
             d1_exact = (li, oi, d1)
-        if decide.any():
             for i in np.flatnonzero(decide):
                 ref_checks += 1
                 contact = _reference_check(checkers, int(i), world, veh, step_scalar,
@@ -1054,6 +1104,7 @@ def run_batch(
                 res.contact_point[gi] = contact.point
                 res.collision_state[gi] = state[i]
                 res.collision_last[gi] = last_fired[i]
+                x, y, phi = x.copy(), y.copy(), phi.copy()
                 x[i], y[i], phi[i] = p.x, p.y, p.phi
                 cc = clearances(x[i:i + 1], y[i:i + 1], phi[i:i + 1], veh, world.take(
                     np.array([i])))[0]
@@ -1062,10 +1113,16 @@ def run_batch(
                 one[i] = True
                 retire(one, COLLISION, contact.t)
                 alive[i] = False
+                some_dead = True
         # -- 5. advance, sensors, clearances ------------------------------------------
-        x, y, phi = np.where(alive, x1, x), np.where(alive, y1, y), np.where(alive, phi1, phi)
-        steer_prev = np.where(alive, th, steer_prev)
-        s_meas = s_meas + np.where(alive, v * dt, 0.0)
+        if some_dead:
+            x, y, phi = np.where(alive, x1, x), np.where(alive, y1, y), np.where(alive, phi1, phi)
+            steer_prev = np.where(alive, th, steer_prev)
+            s_meas = s_meas + np.where(alive, v * dt, 0.0)
+        else:
+            x, y, phi = x1, y1, phi1
+            steer_prev = th
+            s_meas = s_meas + v * dt
         k += 1
         t = k * dt
         if scan_period is None or t >= next_scan - 1e-9:
@@ -1079,24 +1136,26 @@ def run_batch(
             li, oi, d1 = d1_exact
             lower[li, oi] = d1
             d1a = np.where(alive[li], d1, np.inf)
-            np.minimum.at(min_clear, (li, oi), d1a)
+            np.minimum.at(thr, (li, oi), d1a - _CLEAR_EPS)
             np.minimum.at(res.min_clearance, (lane[li], oi), d1a)
         if log is not None:
             # a pose whose lower bound is not below the minimum so far cannot lower it
-            need = lower < min_clear - _CLEAR_EPS
-            need &= alive[:, None]
-            if d1_exact is not None:
-                need[d1_exact[0], d1_exact[1]] = False
+            # (the pairs just computed exactly are not below it either)
+            need = lower < thr
+            if some_dead:
+                need &= alive[:, None]
             if need.any():
                 li, oi = np.nonzero(need)
                 if log.add(lane[li], oi, x[li], y[li], phi[li], lower[li, oi], creach[li]):
-                    min_clear = res.min_clearance[lane]
+                    thr = res.min_clearance[lane] - _CLEAR_EPS
         # -- 6. end of road -----------------------------------------------------------
-        out = alive & (x > world.x_end)
+        out = x > world.x_end
         if out.any():
-            retire(out, REFUSED, t)
-            alive &= ~out
-        res.ticks[lane] = k
+            if some_dead:
+                out &= alive
+            if out.any():
+                retire(out, REFUSED, t)
+                alive &= ~out
     if log is not None:
         log.flush()
     res.reference_checks = ref_checks
