@@ -138,7 +138,7 @@ class BatchWorld:
     edges_t : ndarray, shape (4, M, n)
         ``seg_a`` x, y and ``seg_e`` x, y edge-major and contiguous (the ray
         casting's layout); filled from ``seg_a``, ``seg_e`` when not given.
-    obox : ndarray, shape (4, n, K)
+    obox : ndarray, shape (4, K, n)
         ``box`` component-major, ``inf`` for padding obstacles (tier 1's
         layout); filled from ``box`` when not given.
     """
@@ -159,9 +159,9 @@ class BatchWorld:
     obox: FloatArray = field(default_factory=lambda: np.zeros((4, 0, 0)))
 
     def __post_init__(self) -> None:
-        if self.obox.shape[1:] != self.box.shape[:2]:
-            ob = np.ascontiguousarray(self.box.transpose(2, 0, 1))
-            pad = np.arange(self.box.shape[1])[None, :] >= self.n_obstacles[:, None]
+        if self.obox.shape[1:] != self.box.shape[1::-1]:
+            ob = np.ascontiguousarray(self.box.transpose(2, 1, 0))
+            pad = np.arange(self.box.shape[1])[:, None] >= self.n_obstacles[None, :]
             ob[:, pad] = np.inf
             object.__setattr__(self, "obox", ob)
         if self.edges_t.shape[1:] != self.seg_a.shape[1::-1]:
@@ -265,7 +265,7 @@ class BatchWorld:
                           self.seg_e[idx], self.poly[idx], self.rect[idx], self.box[idx],
                           self.n_obstacles[idx], self.start[idx], self.x_end[idx],
                           self.row_y[idx], self.front_xmin[idx], self.rear_xmax[idx],
-                          self.edges_t[:, :, idx], self.obox[:, idx])
+                          self.edges_t[:, :, idx], self.obox[:, :, idx])
 
 
 def cast_rays_lanes(origins: FloatArray, dirs: FloatArray, seg_a: FloatArray,
@@ -394,19 +394,20 @@ def footprint_boxes(x: FloatArray, y: FloatArray, phi: FloatArray,
 
 def box_lower_bounds(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: VehicleParams,
                      world: BatchWorld) -> FloatArray:
-    """Lower bounds ``(n, K)`` [mm] of the clearances: footprint box to obstacle box.
+    """Lower bounds ``(K, n)`` [mm] of the clearances: footprint box to obstacle box.
 
-    :func:`box_distance` of :func:`footprint_boxes` (up to rounding), ``inf``
-    for padding obstacles, in fewer array operations.
+    :func:`box_distance` of :func:`footprint_boxes` (up to rounding),
+    transposed (lanes along the contiguous axis), ``inf`` for padding
+    obstacles, in fewer array operations.
     """
     c, s = np.cos(phi), np.sin(phi)
     off = vehicle.centre_offset
-    cx = (x + c * off)[:, None]
-    cy = (y + s * off)[:, None]
+    cx = x + c * off
+    cy = y + s * off
     np.abs(c, out=c)
     np.abs(s, out=s)
-    hx = (c * (vehicle.L / 2) + s * (vehicle.W / 2))[:, None]
-    hy = (s * (vehicle.L / 2) + c * (vehicle.W / 2))[:, None]
+    hx = c * (vehicle.L / 2) + s * (vehicle.W / 2)
+    hy = s * (vehicle.L / 2) + c * (vehicle.W / 2)
     x0, y0, x1, y1 = world.obox
     gx = np.maximum(x0 - cx, cx - x1)
     gx -= hx
@@ -414,7 +415,10 @@ def box_lower_bounds(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: Veh
     gy = np.maximum(y0 - cy, cy - y1)
     gy -= hy
     np.maximum(gy, 0.0, out=gy)
-    return np.asarray(np.hypot(gx, gy, out=gx), dtype=float)
+    gx *= gx
+    gy *= gy
+    gx += gy
+    return np.asarray(np.sqrt(gx, out=gx), dtype=float)  # np.hypot is several times slower
 
 
 def box_distance(fb: FloatArray, ob: FloatArray) -> FloatArray:
@@ -958,7 +962,8 @@ def run_batch(
     clear = clearances(x, y, phi, veh, world)
     res.min_clearance[:] = clear  # the exact minima (global lanes); see _ClearanceLog
     min_clear = clear.copy()  # per running lane: an upper bound of its exact minimum so far
-    lower = clear.copy()  # a lower bound of the current clearance per (lane, obstacle)
+    # a lower bound of the current clearance per (obstacle, lane), lanes contiguous
+    lower = np.ascontiguousarray(clear.T)
     creach = np.zeros(n_all)  # per lane, the sum of the steps' reaches (see _ClearanceLog)
     log = _ClearanceLog(bw, veh, res.min_clearance) if track_clearance else None
 
@@ -992,7 +997,7 @@ def run_batch(
 
     ref_checks = 0
     alive = ~start_hit
-    thr = min_clear - _CLEAR_EPS  # a pose is logged when its bound is below this
+    thr = np.ascontiguousarray((min_clear - _CLEAR_EPS).T)  # logged when the bound is below
     k = 0
     v_max, theta_max = veh.v_max, veh.theta_max
     while True:
@@ -1005,7 +1010,7 @@ def run_batch(
             lane, x, y, phi, s_meas = lane[keep], x[keep], y[keep], phi[keep], s_meas[keep]
             n_steps, steer_prev = n_steps[keep], steer_prev[keep]
             first_change, last_fired, state = first_change[keep], last_fired[keep], state[keep]
-            ranges, thr, lower = ranges[keep], thr[keep], lower[keep]
+            ranges, thr, lower = ranges[keep], thr[:, keep], lower[:, keep]
             creach = creach[keep]
             world = world.take(keep)
             controller.take(keep)
@@ -1076,14 +1081,14 @@ def run_batch(
         reach *= r_max
         reach += np.abs(v) * dt
         creach = creach + reach
-        cand = lower <= (reach + (_BAND + 1e-6))[:, None]
+        cand = lower <= reach + (_BAND + 1e-6)
         if some_dead:
-            cand &= alive[:, None]
+            cand &= alive
         lower1 = box_lower_bounds(x1, y1, phi1, veh, world)
         d1_exact = None
         if cand.any():
             decide = np.zeros(n, dtype=bool)  # lanes for the reference check
-            li, oi = np.nonzero(cand)
+            oi, li = np.nonzero(cand)
             d0 = pair_distances(x[li], y[li], phi[li], veh, world, li, oi)
             d1 = pair_distances(x1[li], y1[li], phi1[li], veh, world, li, oi)
             meet1 = d1 <= 0.0
@@ -1131,23 +1136,23 @@ def run_batch(
                 scan_index += 1
                 next_scan = scan_index * scan_period
         # lower bound of the new clearance: the boxes, or the old bound less the reach
-        lower = np.maximum(lower1, lower - reach[:, None], out=lower1)
+        lower = np.maximum(lower1, lower - reach, out=lower1)
         if d1_exact is not None:
             li, oi, d1 = d1_exact
-            lower[li, oi] = d1
+            lower[oi, li] = d1
             d1a = np.where(alive[li], d1, np.inf)
-            np.minimum.at(thr, (li, oi), d1a - _CLEAR_EPS)
+            np.minimum.at(thr, (oi, li), d1a - _CLEAR_EPS)
             np.minimum.at(res.min_clearance, (lane[li], oi), d1a)
         if log is not None:
             # a pose whose lower bound is not below the minimum so far cannot lower it
             # (the pairs just computed exactly are not below it either)
             need = lower < thr
             if some_dead:
-                need &= alive[:, None]
+                need &= alive
             if need.any():
-                li, oi = np.nonzero(need)
-                if log.add(lane[li], oi, x[li], y[li], phi[li], lower[li, oi], creach[li]):
-                    thr = res.min_clearance[lane] - _CLEAR_EPS
+                oi, li = np.nonzero(need)
+                if log.add(lane[li], oi, x[li], y[li], phi[li], lower[oi, li], creach[li]):
+                    thr = np.ascontiguousarray((res.min_clearance[lane] - _CLEAR_EPS).T)
         # -- 6. end of road -----------------------------------------------------------
         out = x > world.x_end
         if out.any():
