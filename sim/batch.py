@@ -138,6 +138,9 @@ class BatchWorld:
     edges_t : ndarray, shape (4, M, n)
         ``seg_a`` x, y and ``seg_e`` x, y edge-major and contiguous (the ray
         casting's layout); filled from ``seg_a``, ``seg_e`` when not given.
+    ptab : ndarray, shape (14, n, K)
+        Per (lane, obstacle): ``rect`` then the corner x and y of ``poly``
+        (the exact distances' layout); filled when not given.
     obox : ndarray, shape (4, K, n)
         ``box`` component-major, ``inf`` for padding obstacles (tier 1's
         layout); filled from ``box`` when not given.
@@ -157,8 +160,15 @@ class BatchWorld:
     rear_xmax: FloatArray
     edges_t: FloatArray = field(default_factory=lambda: np.zeros((4, 0, 0)))
     obox: FloatArray = field(default_factory=lambda: np.zeros((4, 0, 0)))
+    ptab: FloatArray = field(default_factory=lambda: np.zeros((14, 0, 0)))
 
     def __post_init__(self) -> None:
+        if self.ptab.shape[1:] != self.rect.shape[:2]:
+            pt = np.empty((14,) + self.rect.shape[:2])
+            pt[:6] = self.rect.transpose(2, 0, 1)
+            pt[6:10] = self.poly[..., 0].transpose(2, 0, 1)
+            pt[10:14] = self.poly[..., 1].transpose(2, 0, 1)
+            object.__setattr__(self, "ptab", pt)
         if self.obox.shape[1:] != self.box.shape[1::-1]:
             ob = np.ascontiguousarray(self.box.transpose(2, 1, 0))
             pad = np.arange(self.box.shape[1])[:, None] >= self.n_obstacles[None, :]
@@ -265,7 +275,7 @@ class BatchWorld:
                           self.seg_e[idx], self.poly[idx], self.rect[idx], self.box[idx],
                           self.n_obstacles[idx], self.start[idx], self.x_end[idx],
                           self.row_y[idx], self.front_xmin[idx], self.rear_xmax[idx],
-                          self.edges_t[:, :, idx], self.obox[:, :, idx])
+                          self.edges_t[:, :, idx], self.obox[:, :, idx], self.ptab[:, idx])
 
 
 def cast_rays_lanes(origins: FloatArray, dirs: FloatArray, seg_a: FloatArray,
@@ -469,7 +479,12 @@ def _rect_of(verts: FloatArray) -> FloatArray | None:
 def _one_way(px: FloatArray, py: FloatArray, rect: FloatArray) -> tuple[FloatArray, BoolArray]:
     """Squared distance of the nearest of the points ``(4, P)`` to the rectangles ``(P, 6)``,
     and whether an axis of the rectangle separates it from the points."""
-    cx, cy, c, s, hx, hy = (rect[:, j] for j in range(6))
+    return _one_way_rows(px, py, *(np.ascontiguousarray(rect[:, j]) for j in range(6)))
+
+
+def _one_way_rows(px: FloatArray, py: FloatArray, cx: Any, cy: Any, c: Any, s: Any, hx: Any,
+                  hy: Any) -> tuple[FloatArray, BoolArray]:
+    """:func:`_one_way` with the rectangles given by their fields (arrays ``(P,)`` or scalars)."""
     dx = px - cx
     dy = py - cy
     qx = dx * c + dy * s
@@ -541,8 +556,16 @@ def footprint_corners(x: FloatArray, y: FloatArray, phi: FloatArray,
 def pair_distances(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: VehicleParams,
                    world: BatchWorld, li: IntArray, oi: IntArray) -> FloatArray:
     """Exact distances [mm] of footprints ``li`` (poses given per pair) to obstacles ``oi``."""
-    ra, ca = footprint_rects(x, y, phi, vehicle)
-    return rect_distance(ra, ca, world.rect[li, oi], world.poly_t[:, :, li, oi])
+    c, s = np.cos(phi), np.sin(phi)
+    off = vehicle.centre_offset
+    ca = _corners_cs(x, y, c, s, vehicle)
+    k = world.ptab.shape[2]
+    tab = np.take(world.ptab.reshape(14, -1), li * k + oi, axis=1)  # (14, P)
+    da, sa = _one_way_rows(ca[:, 0], ca[:, 1], *tab[:6])
+    db, sb = _one_way_rows(tab[6:10], tab[10:14], x + c * off, y + s * off, c, s,
+                           vehicle.L / 2, vehicle.W / 2)
+    d = np.sqrt(np.minimum(da, db))
+    return np.asarray(np.where(sa | sb, d, 0.0), dtype=float)
 
 
 def clearances(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: VehicleParams,
