@@ -68,8 +68,15 @@ from rules.evaluate import EvalError, compile_scalar
 from rules.expr import Expr
 from rules.model import OUTPUTS, Table
 
+from .budget import DEFAULT_BACKSTOP, DEFAULT_RLIMIT
 from .results import Location, Result, Verdict
-from .z3terms import Ctx, Obligation, model_value
+from .z3terms import (
+    Ctx,
+    Obligation,
+    budget_solver,
+    model_value,
+    unknown_reason,
+)
 
 
 @dataclass(frozen=True)
@@ -82,8 +89,12 @@ class Options:
         Bound of the bounded model checking (ticks).
     induction : int
         Largest ``k`` tried for k-induction.
+    rlimit : int
+        Budget of one solver query in z3 resource units: deterministic (the same
+        verdicts whatever the machine load). 0 means no resource limit.
     timeout : float
-        Timeout of one solver query [s].
+        Wall-clock backstop of one solver query [s]; an answer cut by it is an
+        ``unknown`` whose reason says it is machine-dependent.
     missing : bool
         Model missing readings (exact engine semantics; see the module docstring).
     max_step : bool
@@ -94,7 +105,8 @@ class Options:
 
     depth: int = 10
     induction: int = 3
-    timeout: float = 2.0
+    rlimit: int = DEFAULT_RLIMIT
+    timeout: float = DEFAULT_BACKSTOP
     missing: bool = True
     max_step: bool = False
     odometer: str | None = None
@@ -625,9 +637,19 @@ class Unrolling:
 
 
 def new_solver(options: Options) -> z3.Solver:
-    s = z3.Solver()
-    s.set("timeout", max(1, int(options.timeout * 1000)))
-    return s
+    """A solver with the budget of ``options`` (``rlimit`` per query, ``timeout`` backstop)."""
+    return budget_solver(options.rlimit, options.timeout)
+
+
+def timed_check(s: z3.Solver, options: Options, *assumptions: z3.BoolRef
+                ) -> tuple[z3.CheckSatResult, str]:
+    """``s.check(*assumptions)`` and, for ``unknown``, the reason (budget or backstop)."""
+    t0 = time.perf_counter()
+    res = s.check(*assumptions)
+    if res != z3.unknown:
+        return res, ""
+    return res, unknown_reason(s.reason_unknown(), options.rlimit, options.timeout,
+                               time.perf_counter() - t0)
 
 
 def same_states(rows: list[dict[str, Any]], states: list[str]) -> bool:
@@ -692,7 +714,7 @@ class Analysis:
         for k in range(start, depth + 1):
             u = self.unroll_to(k)
             assumptions = u.until(k) if defined_last else u.until(k - 1)
-            res = self.solver.check(*assumptions, target(k, u))
+            res, why = timed_check(self.solver, self.options, *assumptions, target(k, u))
             if res == z3.sat:
                 m = self.solver.model()
                 ins = u.trace_inputs(m, k)
@@ -708,7 +730,9 @@ class Analysis:
                 reason = (f"z3 found a {k}-tick trace (under abstraction or real arithmetic) "
                           "that the float replay did not confirm")
             elif res == z3.unknown:
-                reason = f"solver: {self.solver.reason_unknown()} at depth {k}"
+                # deeper unrollings only get harder: do not spend the budget again
+                reason = f"solver: {why} at depth {k} (deeper depths not tried)"
+                break
         if reason:
             return Verdict.UNKNOWN, None, reason
         return None, None, ""
@@ -752,10 +776,10 @@ class Analysis:
                     break
                 target = z3.Or(*[u.configs[k].state == sid[n] for n in todo_s],
                                *[u.steps[k - 1].fired == tid[n] for n in todo_t])
-                res = self.solver.check(*u.until(k), target)
+                res, why = timed_check(self.solver, self.options, *u.until(k), target)
                 if res == z3.unknown:
                     for n in todo_s:
-                        self.reach[n].how = f"solver: {self.solver.reason_unknown()}"
+                        self.reach[n].how = f"solver: {why}"
                     break
                 if res != z3.sat:
                     break
@@ -823,7 +847,7 @@ class Analysis:
             s.add(z3.Implies(hyp[p.id], p.build(enc, cs[0], xs[0], outs[0])))
             goal[p.id] = p.build(enc, cs[1], xs[1], outs[1])
         s.add(*enc.ctx.side)
-        if alive and s.check(*[hyp[q.id] for q in alive]) != z3.sat:
+        if alive and timed_check(s, self.options, *[hyp[q.id] for q in alive])[0] != z3.sat:
             # the hypotheses and one tick are inconsistent (or the solver gave up):
             # nothing can be concluded from an empty frame
             self.notes.append("induction frame inconsistent or unknown; no lemma kept")
@@ -879,11 +903,11 @@ class Analysis:
                     s.add(_distinct(cs[i], cs[j]))
             goal = z3.Not(p.build(enc, cs[k], xs[k], outs[k]))
             s.add(*enc.ctx.side)
-            res = s.check(goal)
+            res, why = timed_check(s, self.options, goal)
             if res == z3.unsat:
                 return k, ""
             if res == z3.unknown:
-                reason = f"solver: {s.reason_unknown()} at k={k}"
+                reason = f"solver: {why} at k={k}"
         return None, reason or f"not k-inductive for k <= {self.options.induction}"
 
     def run(self) -> None:

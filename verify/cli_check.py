@@ -13,6 +13,8 @@ import argparse
 import sys
 from typing import Any
 
+from .budget import DEFAULT_BACKSTOP, DEFAULT_RLIMIT
+
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", choices=("text", "json", "sarif", "junit"), default="text")
@@ -20,8 +22,13 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="bound of the bounded model checking, in ticks (default 10)")
     p.add_argument("--induction", type=int, default=3, metavar="K",
                    help="largest k tried for k-induction (default 3)")
-    p.add_argument("--timeout", type=float, default=2.0, metavar="S",
-                   help="timeout of one solver query in seconds (default 2)")
+    p.add_argument("--rlimit", type=int, default=DEFAULT_RLIMIT, metavar="N",
+                   help="budget of one solver query in z3 resource units: deterministic, "
+                   f"the same verdicts under any machine load (default {DEFAULT_RLIMIT:,}; "
+                   "0 = unlimited)")
+    p.add_argument("--timeout", type=float, default=DEFAULT_BACKSTOP, metavar="S",
+                   help="wall-clock backstop of one solver query in seconds; an answer cut "
+                   f"by it is unknown and machine-dependent (default {DEFAULT_BACKSTOP:g})")
     p.add_argument("--output", "-o", metavar="FILE", help="write the report to FILE")
     p.add_argument("--max-step", action="store_true",
                    help="assume inputs change by at most their max_step per tick")
@@ -59,12 +66,15 @@ def cmd_check(args: argparse.Namespace) -> int:
         raise UsageError("--depth must be between 1 and 200")
     if args.timeout <= 0:
         raise UsageError("--timeout must be positive")
+    if args.rlimit < 0:
+        raise UsageError("--rlimit must be >= 0")
     if args.induction < 1:
         raise UsageError("--induction must be at least 1")
     table = load(args.rules)
     if args.odometer and args.odometer not in {i.name for i in table.inputs}:
         raise UsageError(f"--odometer: no input named '{args.odometer}'")
     opts = Options(depth=args.depth, induction=args.induction, timeout=args.timeout,
+                   rlimit=args.rlimit,
                    missing=not args.no_missing, max_step=args.max_step,
                    odometer=args.odometer)
     report = run_checks(table, opts, geometry=args.geometry, closed_loop=args.geometry)

@@ -56,8 +56,13 @@ from rules.evaluate import EvalError, compile_scalar
 from rules.model import State, Table, Transition
 
 from . import geometry_plane as plane
+from .budget import DEFAULT_BACKSTOP, DEFAULT_GEOMETRY_RLIMIT
 from .geometry_z3 import Ang, Trans, Unsupported, rational, reciprocal_times, to_float
 from .results import Location, Result, Verdict
+from .z3terms import budget_solver, unknown_reason
+
+#: Share of the budget given to each certificate before the direct clearance query.
+CERTIFICATE_SHARE = 0.1
 
 __all__ = [
     "Boundary",
@@ -415,11 +420,25 @@ class _Outcome:
     seconds: float
 
 
-def _check(constraints: Sequence[z3.BoolRef], timeout_s: float,
+@dataclass(frozen=True)
+class Budget:
+    """Budget of one geometry query: ``rlimit`` z3 resource units (deterministic),
+    ``timeout`` seconds of wall clock (backstop only; see :mod:`verify.z3terms`)."""
+
+    rlimit: int = DEFAULT_GEOMETRY_RLIMIT
+    timeout: float = DEFAULT_BACKSTOP
+
+    def share(self, fraction: float) -> Budget:
+        """A smaller budget for a cheap first attempt (e.g. a certificate before the
+        direct query); still deterministic."""
+        return Budget(max(1, int(self.rlimit * fraction)) if self.rlimit > 0 else 0,
+                      self.timeout)
+
+
+def _check(constraints: Sequence[z3.BoolRef], budget: Budget,
            watch: Mapping[str, z3.ArithRef]) -> _Outcome:
     t0 = time.perf_counter()
-    s = z3.Solver()
-    s.set(timeout=max(1, int(timeout_s * 1000)))
+    s = budget_solver(budget.rlimit, budget.timeout)
     s.add(*constraints)
     r = s.check()
     dt = time.perf_counter() - t0
@@ -434,14 +453,15 @@ def _check(constraints: Sequence[z3.BoolRef], timeout_s: float,
             except ValueError:
                 continue
         return _Outcome(Verdict.VIOLATED, vals, "z3 found values", dt)
-    return _Outcome(Verdict.UNKNOWN, None, f"z3: {s.reason_unknown()}", dt)
+    return _Outcome(Verdict.UNKNOWN, None,
+                    unknown_reason(s.reason_unknown(), budget.rlimit, budget.timeout, dt), dt)
 
 
-def _validity(sym: _Sym, extra: Sequence[z3.BoolRef], timeout_s: float) -> str | None:
+def _validity(sym: _Sym, extra: Sequence[z3.BoolRef], budget: Budget) -> str | None:
     """None if every translated operation is defined (and exact) on the domain, else why not."""
     base = [*sym.domain, *sym.tr.side_weak, *extra]
     for what, cond in sym.tr.valid:
-        out = _check([*base, z3.Not(cond)], timeout_s, {"d": sym.d, "p": sym.p})
+        out = _check([*base, z3.Not(cond)], budget, {"d": sym.d, "p": sym.p})
         if out.verdict is Verdict.VIOLATED:
             m = out.model or {}
             return f"{what} (e.g. at d={m.get('d', math.nan):.6g}, p={m.get('p', math.nan):.6g})"
@@ -458,9 +478,9 @@ def _loc(loc: Any) -> Location:
 
 
 class _Run:
-    def __init__(self, sp: _Spec, timeout_s: float, replay: bool) -> None:
+    def __init__(self, sp: _Spec, budget: Budget, replay: bool) -> None:
         self.sp = sp
-        self.timeout_s = timeout_s
+        self.budget = budget
         self.replay = replay
         self.fl = _Floats(sp)
         self.eps = sp.cfg.rel_tol
@@ -536,8 +556,8 @@ class _Run:
         S2 = (r1 + r2) ** 2  # noqa: N806
         eps = rational(self.eps)
         bad = z3.Or(sy.t1 >= 0, sy.t2 <= 0, D2 - S2 > eps * S2, S2 - D2 > eps * S2)
-        why = _validity(sy, [sy.admitted], self.timeout_s)
-        out = _check([*sy.domain, *sy.tr.side, sy.admitted, bad], self.timeout_s,
+        why = _validity(sy, [sy.admitted], self.budget)
+        out = _check([*sy.domain, *sy.tr.side, sy.admitted, bad], self.budget,
                      {"d": sy.d, "p": sy.p})
 
         def err(q: _Q) -> float:
@@ -594,10 +614,10 @@ class _Run:
         unit = [s * s + c * c == 1, s >= 0, c >= 0]
         eps = rational(self.eps)
         base = [*sy.domain, *sy.tr.side, sy.admitted, *unit, r1 + r2 - h > 0]
-        why = _validity(sy, [sy.admitted, *unit], self.timeout_s)
+        why = _validity(sy, [sy.admitted, *unit], self.budget)
         watch = {"d": sy.d, "p": sy.p, "sin_heading": s}
-        early = _check([*base, s * D <= p * (1 - eps), ex], self.timeout_s, watch)
-        late = _check([*base, s * D >= p * (1 + eps), z3.Not(ex)], self.timeout_s, watch)
+        early = _check([*base, s * D <= p * (1 - eps), ex], self.budget, watch)
+        late = _check([*base, s * D >= p * (1 + eps), z3.Not(ex)], self.budget, watch)
         out = early if early.verdict is not Verdict.PROVED else late
         which = "early" if out is early else "late"
         out = replace(out, seconds=early.seconds + late.seconds)
@@ -646,9 +666,9 @@ class _Run:
                              "(tan(theta_max) evaluated in floats)",
                  "guard": str(sp.start.guard)}
         watch = {"d": sy.d, "p": sy.p}
-        why = _validity(sy, [], self.timeout_s)
+        why = _validity(sy, [], self.budget)
         out = _check([*sy.domain, *sy.tr.side, sy.admitted,
-                      z3.Or(a1 > T * (1 + eps), a2 > T * (1 + eps))], self.timeout_s, watch)
+                      z3.Or(a1 > T * (1 + eps), a2 > T * (1 + eps))], self.budget, watch)
 
         def over(q: _Q) -> bool:
             return max(abs(q.steer1), abs(q.steer2)) > sp.theta_max
@@ -666,7 +686,7 @@ class _Run:
             predicted="the arcs need more steering than the limit",
         )
         out2 = _check([*sy.domain, *sy.tr.side, z3.Not(sy.admitted),
-                       a1 <= T * (1 - eps), a2 <= T * (1 - eps)], self.timeout_s, watch)
+                       a1 <= T * (1 - eps), a2 <= T * (1 - eps)], self.budget, watch)
         r_b = self.result(
             rid2, loc, out2,
             proved_msg=("conversely, every (d, p) whose arcs stay within the steering limit is "
@@ -766,13 +786,13 @@ class _Run:
                                     ("max_y", "below the obstacle", ext["max_y"] > y0)):
                 certs.append((f"separating line ({key})", z3.And(*on_arc, cond),
                               f"the body stays {side} along the whole arc"))
-        why = _validity(sy, [sy.admitted], self.timeout_s)
+        why = _validity(sy, [sy.admitted], self.budget)
         method = "direct"
         out: _Outcome | None = None
         spent = 0.0
         for cname, fails, cwhy in certs:
-            co = _check([*sy.domain, *sy.tr.side, sy.admitted, fails], min(1.0, self.timeout_s),
-                        {"d": sy.d, "p": sy.p})
+            co = _check([*sy.domain, *sy.tr.side, sy.admitted, fails],
+                        self.budget.share(CERTIFICATE_SHARE), {"d": sy.d, "p": sy.p})
             spent += co.seconds
             if co.verdict is Verdict.PROVED:
                 out = replace(co, reason=f"z3: {cname} -- {cwhy}", seconds=spent)
@@ -786,7 +806,7 @@ class _Run:
         for aname, extra_hints in attempts:
             if out is not None and out.verdict is not Verdict.UNKNOWN:
                 break
-            o = _check([*direct, *extra_hints], self.timeout_s, watch)
+            o = _check([*direct, *extra_hints], self.budget, watch)
             spent += o.seconds
             out = replace(o, seconds=spent)
             method = aname
@@ -831,7 +851,7 @@ class _Run:
             return _unknown(rid, loc, str(exc), "warning")
         b, xf = rational(sp.b), rational(sp.x_front)
         gap = (-sy.p - b) - (xf - sy.p)
-        out = _check([*sy.domain, *sy.tr.side, sy.admitted, gap <= 0], self.timeout_s,
+        out = _check([*sy.domain, *sy.tr.side, sy.admitted, gap <= 0], self.budget,
                      {"d": sy.d, "p": sy.p})
         stop = _stop_samples(self)
 
@@ -1234,7 +1254,9 @@ def maneuver_at(table: Table, d: float, p: float, *,
 
 
 
-def geometry_results(table: Table, *, replay: bool = True, timeout_s: float = 5.0,
+def geometry_results(table: Table, *, replay: bool = True,
+                     timeout_s: float = DEFAULT_BACKSTOP,
+                     rlimit: int = DEFAULT_GEOMETRY_RLIMIT,
                      config: GeometryConfig | None = None) -> list[Result]:
     """All geometry obligations of ``table`` (see the module docstring).
 
@@ -1246,7 +1268,12 @@ def geometry_results(table: Table, *, replay: bool = True, timeout_s: float = 5.
         Also run every witness and a few points around the boundary in the
         closed-loop simulator (noise off); ``False`` is the fast path.
     timeout_s : float
-        z3 time limit per query [s].
+        Wall-clock backstop per z3 query [s] (an answer cut by it is ``unknown``,
+        flagged machine-dependent).
+    rlimit : int
+        Deterministic budget per z3 query, in z3 resource units (the budget that
+        decides verdicts; 0 = unlimited). A certificate attempt before a direct
+        clearance query gets a fixed share of it.
     config : GeometryConfig, optional
         Domain and layout.
 
@@ -1267,7 +1294,7 @@ def geometry_results(table: Table, *, replay: bool = True, timeout_s: float = 5.
         return [Result("geometry.maneuver", "geometry.maneuver", Verdict.UNKNOWN, loc,
                        f"geometry not checked: {exc}", severity="info",
                        seconds=time.perf_counter() - t0)]
-    r = _Run(sp, timeout_s, replay)
+    r = _Run(sp, Budget(rlimit, timeout_s), replay)
     out: list[Result] = [r.tangent(), r.switch(), *r.steer_limit()]
     for arc in plane.ARCS:
         for obstacle in plane.OBSTACLES:

@@ -38,7 +38,7 @@ from rules.evaluate import EvalError, compile_scalar
 from rules.expr import Name
 from rules.model import Table, Transition
 
-from .bmc import Analysis, Encoder, Frame, Unrolling
+from .bmc import Analysis, Encoder, Frame, Unrolling, new_solver, timed_check
 from .results import Location, Result, Verdict
 from .z3terms import model_value
 
@@ -114,8 +114,10 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
     res: list[Result] = []
     tag = lambda: time.perf_counter() - t0  # noqa: E731
 
+    last_why = [""]
+
     def check(*f: z3.BoolRef) -> tuple[z3.CheckSatResult, z3.ModelRef | None]:
-        r = sv.check(*f)
+        r, last_why[0] = timed_check(sv, an.options, *f)
         return r, (sv.model() if r == z3.sat else None)
 
     # liveness of each guard, with priority
@@ -131,7 +133,7 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
             continue
         if r == z3.unknown:
             res.append(Result(f"guard.dead.{t.id}", "guard.dead", Verdict.UNKNOWN, loc,
-                              f"transition {t.id}: solver: {sv.reason_unknown()}",
+                              f"transition {t.id}: solver: {last_why[0]}",
                               seconds=tag()))
             continue
         r2, _ = check(guards[i], *[z3.Not(g) for g in guards[:i]])
@@ -172,7 +174,7 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
                                       seconds=tag()))
             else:
                 res.append(Result(rid, "guard.overlap", Verdict.UNKNOWN, loc,
-                                  f"solver: {sv.reason_unknown()}", severity="warning",
+                                  f"solver: {last_why[0]}", severity="warning",
                                   seconds=tag()))
     # gaps
     st = table.state(state)
@@ -215,7 +217,7 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
                                   witness=pt, severity="error", seconds=tag()))
     else:
         res.append(Result(rid, "guard.gap", Verdict.UNKNOWN, loc,
-                          f"solver: {sv.reason_unknown()}", severity=sev, seconds=tag()))
+                          f"solver: {last_why[0]}", severity=sev, seconds=tag()))
     return res
 
 
@@ -295,11 +297,10 @@ def vacuity_results(table: Table, an: Analysis) -> list[Result]:
         c = enc.config(f"vac.{inv.id}")
         x = enc.tick(f"vac.{inv.id}")
         outs = {o: z3.Real(f"vac.{inv.id}.{o}") for o in ("speed", "steer")}
-        s = z3.Solver()
-        s.set("timeout", int(an.options.timeout * 1000))
+        s = new_solver(an.options)
         term = enc.prop(inv.expr, None, c, x, outs)
         s.add(enc.in_domain(x), *enc.ctx.side)
-        r = s.check(z3.Not(term))
+        r, why = timed_check(s, an.options, z3.Not(term))
         if r == z3.unsat:
             out.append(Result(rid, "invariant.vacuity", Verdict.VIOLATED, loc,
                               f"invariant {inv.id} is always true, whatever the controller "
@@ -310,5 +311,5 @@ def vacuity_results(table: Table, an: Analysis) -> list[Result]:
                               "tautology and its states are reachable)", severity="warning"))
         else:
             out.append(Result(rid, "invariant.vacuity", Verdict.UNKNOWN, loc,
-                              f"solver: {s.reason_unknown()}", severity="warning"))
+                              f"solver: {why}", severity="warning"))
     return out

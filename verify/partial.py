@@ -31,7 +31,7 @@ import z3
 
 from rules.model import Table
 
-from .bmc import Analysis, StepObligation, Unrolling
+from .bmc import Analysis, StepObligation, Unrolling, timed_check
 from .results import Location, Result, Verdict
 from .z3terms import model_value
 
@@ -63,7 +63,7 @@ def partial_results(table: Table, an: Analysis) -> list[Result]:
         kind = KINDS[so.ob.op]
         loc = Location.of(so.ob.expr.loc)
         what = f"{WHAT[so.ob.op]} in '{so.ob.expr}' ({so.element})"
-        r = fr.solver.check(so.ob.when, z3.Not(so.ob.ok))
+        r, why_unknown = timed_check(fr.solver, an.options, so.ob.when, z3.Not(so.ob.ok))
         if r == z3.unsat:
             out.append(Result(rid, kind, Verdict.PROVED, loc, f"no {what} on any reachable tick",
                               seconds=time.perf_counter() - t0))
@@ -82,7 +82,7 @@ def partial_results(table: Table, an: Analysis) -> list[Result]:
                               "replayed trace", witness={"trace": rows}, seconds=dt))
         else:
             why = reason or (f"no trace within {an.options.depth} ticks reaches it"
-                             if r == z3.sat else f"solver: {fr.solver.reason_unknown()}")
+                             if r == z3.sat else f"solver: {why_unknown}")
             out.append(Result(rid, kind, Verdict.UNKNOWN, loc,
                               f"{what}: possible in the over-approximated reachable set, not "
                               f"proved impossible; {why}", witness=point, seconds=dt))

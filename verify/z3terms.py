@@ -433,6 +433,33 @@ def _constant_value(e: Expr, table: Table) -> float | None:
     return v if math.isfinite(v) else None
 
 
+# ----------------------------------------------------------------------------- budgets
+
+def budget_solver(rlimit: int, timeout: float) -> z3.Solver:
+    """A solver whose every ``check`` gets ``rlimit`` resource units (deterministic)
+    and at most ``timeout`` seconds (backstop)."""
+    s = z3.Solver()
+    if rlimit > 0:
+        s.set("rlimit", int(rlimit))
+    s.set("timeout", max(1, int(timeout * 1000)))
+    return s
+
+
+def unknown_reason(raw: str, rlimit: int, timeout: float, seconds: float) -> str:
+    """A readable reason for an ``unknown`` answer of a :func:`budget_solver`.
+
+    ``raw`` is ``solver.reason_unknown()``, ``seconds`` the wall time of the query:
+    an answer cut near the wall-clock backstop is flagged as machine-dependent; any
+    other cancellation is the deterministic resource limit."""
+    if seconds >= 0.9 * timeout:
+        return (f"wall-clock backstop of {timeout:g} s reached (machine-dependent; raise "
+                f"--timeout or lower --rlimit): z3: {raw}")
+    if raw in ("canceled", "timeout", "max. resource limit exceeded", "resource limits reached") \
+            or "resource limit" in raw:
+        return f"resource limit of {rlimit:,} z3 units exhausted (deterministic; see --rlimit)"
+    return f"z3: {raw}"
+
+
 def check(solver: z3.Solver, *assumptions: z3.BoolRef) -> tuple[z3.CheckSatResult, str]:
     """``solver.check(*assumptions)`` and z3's reason when the answer is ``unknown``."""
     res = solver.check(*assumptions)

@@ -12,16 +12,22 @@ from verify.bmc import Options
 from verify.checks import run_checks
 from verify.results import Report
 
+#: Per-query budget of the tests (z3 resource units): deterministic like the
+#: default (``verify.budget.DEFAULT_RLIMIT``) but smaller, so that the queries that
+#: end ``unknown`` on the seeded variants cost little; every answered query of
+#: the shipped tables and defects needs < 1M (``benchmarks/bench_rlimit.py``).
+TEST_RLIMIT = 3_000_000
+
 
 @cache
 def _report_of(source: str) -> Report:
     """The check report of a table path or bundled name (cached)."""
-    return run_checks(load(source), Options(timeout=5.0))
+    return run_checks(load(source), Options(rlimit=TEST_RLIMIT))
 
 
 @cache
 def _report_of_text(text: str) -> Report:
-    return run_checks(load_text(text, "<variant>"), Options(timeout=5.0))
+    return run_checks(load_text(text, "<variant>"), Options(rlimit=TEST_RLIMIT))
 
 
 @pytest.fixture(scope="session")

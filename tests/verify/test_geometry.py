@@ -25,6 +25,7 @@ from verify.results import Result, Verdict
 
 PAPER_TEXT = (Path(__file__).resolve().parents[2] / "rules" / "tables" / "paper.yaml").read_text()
 GUARD = "when: R >= R_min\n"
+TEST_RLIMIT = 1_000_000  # deterministic per-query budget of the variants (z3 units)
 FAST = GeometryConfig(boundary_d=(0.25,))
 PAPER = GeometryConfig(boundary_d=(0.15, 0.25, 0.40))
 W, L, B = 260.0, 480.0, 65.0
@@ -166,7 +167,7 @@ def test_boundary_monotone_and_closed_form() -> None:
 
 def test_guard_09_rmin_refuted(tmp_path: Path) -> None:
     t = _variant(tmp_path, "g09", GUARD, "when: R >= 0.9 * R_min\n")
-    res = _by_id(geometry_results(t, replay=False, config=FAST))
+    res = _by_id(geometry_results(t, replay=False, config=FAST, rlimit=TEST_RLIMIT))
     r = res["geometry.steer-limit"]
     assert r.verdict is Verdict.VIOLATED and r.witness is not None
     w = r.witness
@@ -182,7 +183,7 @@ def test_guard_09_rmin_refuted(tmp_path: Path) -> None:
 
 def test_guard_removed_refuted(tmp_path: Path) -> None:
     t = _variant(tmp_path, "true", GUARD, "when: true\n")
-    res = _by_id(geometry_results(t, replay=False, config=FAST, timeout_s=2.0))
+    res = _by_id(geometry_results(t, replay=False, config=FAST, rlimit=TEST_RLIMIT))
     assert res["geometry.steer-limit"].verdict is Verdict.VIOLATED
     r = res["geometry.clear.front-car.arc2"]
     assert r.verdict is Verdict.VIOLATED and r.witness is not None
@@ -195,7 +196,7 @@ def test_guard_removed_refuted(tmp_path: Path) -> None:
 
 def test_arc1_radius_breaks_tangency(tmp_path: Path) -> None:
     t = _variant(tmp_path, "arc08", "steer: -atan(l / R)", "steer: -atan(l / (0.8*R))")
-    res = _by_id(geometry_results(t, replay=False, config=FAST, timeout_s=1.0))
+    res = _by_id(geometry_results(t, replay=False, config=FAST, rlimit=TEST_RLIMIT))
     r = res["geometry.tangent"]
     assert r.verdict is Verdict.VIOLATED and r.witness is not None
     w = r.witness
