@@ -2,7 +2,8 @@
 
 Order: structural (graph, declarations) -> reachability, induction and BMC of the
 invariants (:mod:`verify.bmc`) -> guards and vacuity (:mod:`verify.guards`) ->
-partial operations (:mod:`verify.partial`) -> geometry (:mod:`verify.geometry`,
+partial operations (:mod:`verify.partial`) -> declared output ranges
+(:mod:`verify.outputs`) -> geometry (:mod:`verify.geometry`,
 when that module exists) -> closed-loop search (:func:`closed_loop_results`, a hook).
 """
 
@@ -17,8 +18,10 @@ from .bmc import Analysis, Options
 from .results import Report, Result
 
 
-def geometry_hook(table: Table, replay: bool = True) -> list[Result]:
-    """Results of ``verify.geometry.geometry_results`` (Eq. 1 / Eq. 5), or none while
+def geometry_hook(table: Table, replay: bool = True,
+                  options: Options | None = None) -> list[Result]:
+    """Results of ``verify.geometry.geometry_results`` (Eq. 1 / Eq. 5), with the
+    per-query budget of ``options`` (``rlimit``, ``timeout`` backstop), or none while
     that module does not exist yet."""
     try:
         from . import geometry  # type: ignore[attr-defined,unused-ignore]
@@ -26,7 +29,9 @@ def geometry_hook(table: Table, replay: bool = True) -> list[Result]:
         fn: Callable[..., list[Result]] = geometry.geometry_results
     except (ImportError, AttributeError):
         return []
-    return list(fn(table, replay=replay))
+    if options is None:
+        return list(fn(table, replay=replay))
+    return list(fn(table, replay=replay, rlimit=options.rlimit, timeout_s=options.timeout))
 
 
 def closed_loop_results(table: Table, *, seconds: float = 0.0) -> list[Result]:
@@ -42,6 +47,7 @@ def run_checks(table: Table, options: Options | None = None, *, geometry: bool =
                closed_loop: bool = False) -> Report:
     """Every check of ``table``; ``geometry``/``closed_loop`` add those families."""
     from .guards import guard_results, vacuity_results
+    from .outputs import output_range_results
     from .partial import partial_results
     from .structural import structural_results
 
@@ -56,8 +62,9 @@ def run_checks(table: Table, options: Options | None = None, *, geometry: bool =
     results += guard_results(table, an)
     results += vacuity_results(table, an)
     results += partial_results(table, an)
+    results += output_range_results(table, an)
     if geometry:
-        results += geometry_hook(table)
+        results += geometry_hook(table, options=opts)
     if closed_loop:
         results += closed_loop_results(table)
     return Report(table.id, table.file, results, time.perf_counter() - t0)

@@ -15,8 +15,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Mapping, Sequence
+from pathlib import Path, PurePath
 from typing import Any
+from urllib.parse import quote
 from xml.etree import ElementTree as ET
 
 from .results import Report, Result, Verdict
@@ -30,6 +33,7 @@ KIND_TITLES = {
     "register": "Register ranges",
     "guard": "Guards (per state, with priority)",
     "partial": "Partial operations on reachable ticks",
+    "output": "Declared output ranges on reachable ticks",
     "geometry": "Geometry (Eq. 1, Eq. 5)",
     "closedloop": "Closed-loop search",
 }
@@ -187,8 +191,35 @@ def _level(r: Result) -> str:
     return "warning" if r.severity == "error" else "note"
 
 
-def to_sarif_data(report: Report) -> dict[str, Any]:
-    """SARIF 2.1.0 log of the report."""
+#: The ``uriBaseId`` of relative artifact locations: the directory relative file
+#: names are relative to (the working directory of the run; the repository root
+#: for ``baliza check paper`` run there, giving ``rules/tables/paper.yaml``).
+SRCROOT = "%SRCROOT%"
+
+
+def _artifact(file: str) -> dict[str, Any]:
+    """SARIF ``artifactLocation`` of a location's file name.
+
+    A relative name becomes a relative URI reference (forward slashes, percent-
+    encoded) against :data:`SRCROOT`; an absolute path becomes a ``file:`` URI; a
+    pseudo name such as ``<string>`` is kept, percent-encoded, as a relative
+    reference."""
+    path = PurePath(file)
+    if path.is_absolute():
+        try:
+            return {"uri": Path(file).as_uri()}
+        except ValueError:
+            pass
+    rel = "/".join(quote(part, safe="") for part in path.parts) or quote(file, safe="")
+    return {"uri": rel, "uriBaseId": SRCROOT}
+
+
+def to_sarif_data(report: Report, root: str | None = None) -> dict[str, Any]:
+    """SARIF 2.1.0 log of the report.
+
+    Relative file names are relative URIs with ``uriBaseId`` ``%SRCROOT%``;
+    ``run.originalUriBaseIds`` maps it to ``root`` (default: the working
+    directory, which is what :func:`rules.load` made the names relative to)."""
     kinds = sorted({r.kind for r in report.results})
     rules = [{"id": k, "name": k.replace(".", "_"),
               "shortDescription": {"text": KIND_TITLES.get(_group(k), k)}} for k in kinds]
@@ -205,7 +236,7 @@ def to_sarif_data(report: Report) -> dict[str, Any]:
         }
         if r.location is not None:
             res["locations"] = [{"physicalLocation": {
-                "artifactLocation": {"uri": r.location.file},
+                "artifactLocation": _artifact(r.location.file),
                 "region": {"startLine": max(1, r.location.line),
                            "startColumn": max(1, r.location.column)}}}]
         results.append(res)
@@ -215,6 +246,10 @@ def to_sarif_data(report: Report) -> dict[str, Any]:
         "runs": [{
             "tool": {"driver": {"name": "baliza", "informationUri":
                                 "https://example.invalid/baliza", "rules": rules}},
+            "originalUriBaseIds": {SRCROOT: {
+                "uri": Path(root or os.getcwd()).resolve().as_uri().rstrip("/") + "/",
+                "description": {"text": "the directory relative rule-file names are "
+                                "relative to (where baliza ran)"}}},
             "results": results,
         }],
     }

@@ -89,3 +89,24 @@ def test_text(paper_report: Report) -> None:
     ascii_text = rep.to_text(paper_report, ascii_only=True, verbose=True)
     ascii_text.encode("ascii")
     assert "step  state" in ascii_text   # a witness table
+
+
+def test_sarif_relative_uris_resolve_from_the_root(paper_report: Report) -> None:
+    """Bundled tables are named by their relative path; SARIF gives a relative URI
+    with ``uriBaseId`` and maps the base in ``originalUriBaseIds``."""
+    from pathlib import Path
+    from urllib.parse import unquote, urlparse
+
+    data = json.loads(rep.to_sarif(paper_report))
+    run = data["runs"][0]
+    base = run["originalUriBaseIds"][rep.SRCROOT]["uri"]
+    assert base.startswith("file://") and base.endswith("/")
+    root = Path(unquote(urlparse(base).path))
+    for res in run["results"]:
+        art = res["locations"][0]["physicalLocation"]["artifactLocation"]
+        assert art["uri"] == "rules/tables/paper.yaml"
+        assert art["uriBaseId"] == rep.SRCROOT
+        assert (root / art["uri"]).is_file()
+    assert (Path.cwd() / "rules/tables/paper.yaml").samefile(root / "rules/tables/paper.yaml")
+    assert rep._artifact("/abs/dir/a b.yaml") == {"uri": "file:///abs/dir/a%20b.yaml"}
+    assert rep._artifact("<variant>")["uri"] == "%3Cvariant%3E"
