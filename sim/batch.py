@@ -611,15 +611,35 @@ class _ClearanceLog:
         self.k = minima.shape[1]
         self.limit = self.LIMIT if limit is None else limit
         self.levels = levels
-        self.parts: list[tuple[NDArray[Any], ...]] = []
+        # the log: group g = lane * K + obstacle, then x, y, phi, bound, cumulative reach
+        cap = self.limit + minima.size
+        self.g = np.empty(cap, dtype=np.int64)
+        self.f = np.empty((5, cap))
         self.size = 0
         self.evaluated = 0
 
-    def add(self, lanes: IntArray, obs: IntArray, x: FloatArray, y: FloatArray,
-            phi: FloatArray, lo: FloatArray, c: FloatArray) -> bool:
-        """Log pairs; returns whether the log was flushed (the minima changed)."""
-        self.parts.append((lanes * self.k + obs, x, y, phi, lo, c))
-        self.size += lanes.shape[0]
+    def add(self, lane: IntArray, li: IntArray, oi: IntArray, x: FloatArray, y: FloatArray,
+            phi: FloatArray, lower: FloatArray, c: FloatArray) -> bool:
+        """Log the pairs ``(li, oi)`` of the running lanes (``lane``: their global ids).
+
+        ``x, y, phi, c`` are per running lane, ``lower`` per (obstacle, lane).
+        Returns whether the log was flushed (the minima changed).
+        """
+        p, m = self.size, li.shape[0]
+        if p + m > self.g.shape[0]:
+            self.flush()
+            p = 0
+        g = self.g[p:p + m]
+        np.take(lane, li, out=g)
+        g *= self.k
+        g += oi
+        f = self.f[:, p:p + m]
+        np.take(x, li, out=f[0])
+        np.take(y, li, out=f[1])
+        np.take(phi, li, out=f[2])
+        np.take(lower.reshape(-1), oi * lower.shape[1] + li, out=f[3])
+        np.take(c, li, out=f[4])
+        self.size = p + m
         if self.size >= self.limit:
             self.flush()
             return True
@@ -627,10 +647,11 @@ class _ClearanceLog:
 
     def flush(self) -> None:
         """Resolve every logged pose into :attr:`minima`."""
-        if not self.parts:
+        if self.size == 0:
             return
-        g, x, y, phi, b, c = (np.concatenate(a) for a in zip(*self.parts, strict=True))
-        self.parts, self.size = [], 0
+        g = self.g[:self.size]  # views: only gathered copies are written below
+        x, y, phi, b, c = self.f[:, :self.size]
+        self.size = 0
         flat = self.minima.reshape(-1)
         # each group's lowest bound first: often the minimum, which rules out the rest
         best = np.full(flat.shape[0], np.inf)
@@ -1174,7 +1195,7 @@ def run_batch(
                 need &= alive
             if need.any():
                 oi, li = np.nonzero(need)
-                if log.add(lane[li], oi, x[li], y[li], phi[li], lower[oi, li], creach[li]):
+                if log.add(lane, li, oi, x, y, phi, lower, creach):
                     thr = np.ascontiguousarray((res.min_clearance[lane] - _CLEAR_EPS).T)
         # -- 6. end of road -----------------------------------------------------------
         out = x > world.x_end
