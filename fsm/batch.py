@@ -442,6 +442,7 @@ class BatchKernel:
                     self._dynamic.add(k)
                     self._dynamic_out.add((k, o))
         self._const_bad = self._const_fail[0] | self._const_fail[1]
+        self._any_const_bad = bool(self._const_bad.any())
         #: dynamic outputs, per state: any, per output, and whether they read inputs
         self._dynamic_order = tuple(sorted(self._dynamic))
         self._dyn_state = np.array([k in self._dynamic for k in range(n_s)], dtype=bool)
@@ -515,36 +516,36 @@ class BatchKernel:
         regs = bs.registers
         with np.errstate(all="ignore"):
             # no reading: NaN or outside the declared range (only the inputs the table reads)
-            missing: dict[int, BoolArray] = {}
+            avail: dict[int, BoolArray] = {}  # a reading (not missing), per input read
             if self._read_inputs:
                 vals = np.stack([inputs[self.input_names[r]] for r in self._read_inputs])
                 ok_in = vals >= self._read_lo
                 ok_in &= vals <= self._read_hi
-                np.logical_not(ok_in, out=ok_in)
                 for j, r in enumerate(self._read_inputs):
-                    missing[r] = ok_in[j]
-            miss_of: dict[tuple[int, ...], BoolArray | None] = {}
+                    avail[r] = ok_in[j]
+            avail_of: dict[tuple[int, ...], BoolArray | None] = {}
+            all_running = bool(running.all())
             # every lane's values at once (guards are evaluated on all lanes, masked by state)
             env: dict[str, Any] = dict(self.constants)
             env.update(inputs)
             env.update(regs)
             # -- transitions, per occupied state --------------------------------
-            occupied = np.bincount(source[running], minlength=len(self._states))
+            occupied = np.bincount(source if all_running else source[running],
+                                   minlength=len(self._states))
             for cs in self._states:
                 if not cs.outgoing or occupied[cs.index] == 0:
                     continue
                 pending = source == cs.index
-                pending &= running
+                if not all_running:
+                    pending &= running
                 for ct in cs.outgoing:
-                    mo = miss_of.get(ct.reads, False)
-                    if mo is False:
-                        mo = None
+                    av = avail_of.get(ct.reads, False)
+                    if av is False:
+                        av = None
                         for r in ct.reads:
-                            mo = missing[r] if mo is None else (mo | missing[r])
-                        miss_of[ct.reads] = mo
-                    enabled = pending if mo is None else pending & ~mo
-                    if mo is not None and not enabled.any():
-                        continue
+                            av = avail[r] if av is None else (av & avail[r])
+                        avail_of[ct.reads] = av
+                    enabled = pending if av is None else pending & av
                     if ct.may_fail:
                         bad = enabled & _mask(ct.guard_fails(env), n)
                         true = enabled & ~bad & _mask(ct.guard(env), n)
@@ -571,8 +572,7 @@ class BatchKernel:
             steer = self._const_out[1][st]
             out_arr = {"speed": speed, "steer": steer}
             nonfinite = np.zeros(n, dtype=bool)
-            const_bad = self._const_bad[st] & live
-            if const_bad.any():
+            if self._any_const_bad and (self._const_bad[st] & live).any():
                 for j, oname in enumerate(OUTPUTS):
                     sel = np.flatnonzero(live & self._const_fail[j][st] & ~failed)
                     failed[sel] = True
@@ -580,7 +580,7 @@ class BatchKernel:
                         bs.error[i] = self._el_out[(int(st[i]), oname)]
             if self._dynamic:
                 self._dynamic_outputs(bs, st, live, fired, failed, nonfinite, out_arr,
-                                      inputs, missing)
+                                      inputs, avail)
         # a failed lane keeps its pre-tick state (what the closed loop reports),
         # except for a non-finite output, which the loop sees after the step
         if failed.any():
@@ -604,7 +604,7 @@ class BatchKernel:
     def _dynamic_outputs(self, bs: BatchState, st: IntArray, live: BoolArray, fired: IntArray,
                          failed: BoolArray, nonfinite: BoolArray,
                          out_arr: dict[str, FloatArray], inputs: Mapping[str, FloatArray],
-                         missing: Mapping[int, BoolArray]) -> None:
+                         avail: Mapping[int, BoolArray]) -> None:
         """Outputs that are not constants, in the lanes whose state has such outputs.
 
         An output that reads no input depends only on the lane's state and
@@ -633,7 +633,7 @@ class BatchKernel:
                         continue
                     bad = np.array(_mask(fails(env), sub.size))
                     for r in reads:
-                        bad |= missing[r][sub]
+                        bad |= ~avail[r][sub]
                     val = np.broadcast_to(np.asarray(fn(env), dtype=float), (sub.size,))
                     bs.cache[j, sub] = val
                     if bad.any():

@@ -383,9 +383,7 @@ def beam_ranges_lanes(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: Ve
             ok &= ok2
             np.less_equal(sv, 1.0, out=ok2)
             ok &= ok2
-            np.logical_not(ok, out=ok)
-            t[ok] = np.inf
-            t.min(axis=0, out=out[:, j])
+            np.where(ok, t, np.inf).min(axis=0, out=out[:, j])  # faster than t[~ok] = inf
     return out
 
 
