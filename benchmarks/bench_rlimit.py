@@ -3,8 +3,9 @@
 Usage: ``python benchmarks/bench_rlimit.py [TABLE ...]`` (default: the shipped
 tables and the seeded defects). Wraps ``z3.Solver.check`` and reads the
 ``rlimit count`` statistic (cumulative per z3 context) before and after each
-query (``BALIZA_RLIMIT`` / ``BALIZA_BACKSTOP`` override the budget); prints, per table, the number of queries, the largest and total
-consumption, the slowest query and the unknown answers with their reasons.
+query (``BALIZA_RLIMIT`` / ``BALIZA_BACKSTOP`` override the budget); prints, per
+table, the number of queries, the largest and total consumption, the slowest
+query, and every unknown or slow (> 1 s) query with where it was asked.
 """
 
 from __future__ import annotations
