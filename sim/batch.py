@@ -1131,11 +1131,15 @@ def run_batch(
         if cand.any():
             decide = np.zeros(n, dtype=bool)  # lanes for the reference check
             oi, li = np.nonzero(cand)
-            d0 = pair_distances(x[li], y[li], phi[li], veh, world, li, oi)
             d1 = pair_distances(x1[li], y1[li], phi1[li], veh, world, li, oi)
-            meet1 = d1 <= 0.0
-            close = meet1 | (np.maximum(d0, d1) - reach[li] <= _BAND)
-            decide[li[close]] = True
+            # max(d0, d1) - reach > band when already d1 - reach > band: d0 only for the rest
+            near = np.flatnonzero(d1 - reach[li] <= _BAND)
+            if near.size:
+                ln, on = li[near], oi[near]
+                d0 = pair_distances(x[ln], y[ln], phi[ln], veh, world, ln, on)
+                d1n = d1[near]
+                close = (d1n <= 0.0) | (np.maximum(d0, d1n) - reach[ln] <= _BAND)
+                decide[ln[close]] = True
             d1_exact = (li, oi, d1)
             for i in np.flatnonzero(decide):
                 ref_checks += 1
