@@ -21,21 +21,33 @@ Finished lanes are retired by compaction, so the arrays only hold running lanes.
 
 Collision check (same verdicts as :class:`sim.collision.CollisionChecker`)
 ---------------------------------------------------------------------------
-Tier 1 bounds every (lane, obstacle) clearance from below by the distance of
-the axis-aligned boxes around the footprint and the obstacle. A pair whose
-bound exceeds the step's ``reach`` (an upper bound on the path length of any
-body point during the step: ``|ds| + r_max |dphi|``) plus the band below
-cannot meet: no tunnelling, whatever the obstacle's thickness. Tier 2
-computes the exact footprint-to-polygon distance at both ends of the step
-(vertex-to-edge distances, separating axes for overlap) for the remaining
-pairs: an overlap at the end of the step is a certain contact; if
-``max(d0, d1) - reach > band`` no body point came within ``band`` of the
-obstacle during the step, so the reference (which only reports contacts
-within its tolerance ``tol = 0.05 mm``; ``band = 2 tol``) reports none
-either. Everything else (a contact, or a close pass) is decided by the
-reference's own :meth:`~sim.collision.CollisionChecker.check_step` on that
-lane alone, which also gives the bisected contact time and point. The
+Tier 1 bounds every (lane, obstacle) clearance from below: by the distance of
+the axis-aligned boxes around the footprint and the obstacle, or by the
+previous step's bound less the step's ``reach`` (an upper bound on the path
+length of any body point during the step: ``|ds| + r_max |dphi|``), whichever
+is larger. A pair whose bound exceeds the reach plus the band below cannot
+meet: no tunnelling, whatever the obstacle's thickness. Tier 2 computes the
+exact footprint-to-polygon distance at the end of the step, and at its start
+where that one leaves the verdict open (vertex-to-edge distances, separating
+axes for overlap), for the remaining pairs: an overlap at the end of the step
+is a certain contact; if ``max(d0, d1) - reach > band`` no body point came
+within ``band`` of the obstacle during the step, so the reference (which only
+reports contacts within its tolerance ``tol = 0.05 mm``; ``band = 2 tol``)
+reports none either. Everything else (a contact, or a close pass) is decided
+by the reference's own :meth:`~sim.collision.CollisionChecker.check_step` on
+that lane alone, which also gives the bisected contact time and point. The
 verdicts therefore equal the reference's whenever the poses do.
+
+Minimum clearances
+------------------
+The exact minimum per (lane, obstacle) over all poses, as the reference keeps
+it, is not computed step by step: a pose whose lower bound (tier 1) is below
+the minimum known so far is logged, and the log is resolved in bulk
+(:class:`_ClearanceLog`: each pair's lowest bound first, then coarse-to-fine
+with Lipschitz bounds along the lane's path), so the exact distance is
+computed for a few percent of the poses. The minimum is that of the same
+exact distances; a pose whose bound is within ``1e-9`` mm of the minimum is
+not evaluated (so the minimum is exact to that).
 
 Numerics
 --------
@@ -936,10 +948,11 @@ def run_batch(
         Sensor models (default datasheet values).
     integrator : {"arc", "euler"}
     track_clearance : bool
-        Keep the exact minimum clearance per obstacle (as the reference). Off,
-        ``min_clearance`` holds only what the collision tiers computed (an
-        upper bound of the true minimum; exact below about 4 mm, where the
-        tiers look) and the run is faster; collision verdicts are unchanged.
+        Keep the exact minimum clearance per obstacle (as the reference; see
+        *Minimum clearances* in the module docstring). Off, ``min_clearance``
+        holds only what the collision tiers computed (an upper bound of the
+        true minimum; exact below a few mm, where the tiers look) and the run
+        is faster; collision verdicts are unchanged.
 
     Returns
     -------
