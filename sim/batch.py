@@ -983,11 +983,12 @@ def run_batch(
     cast_cols = np.array([beams.index(b) for b in cast_beams], dtype=np.int64)
 
     def scan(x: FloatArray, y: FloatArray, phi: FloatArray, world: BatchWorld) -> FloatArray:
-        """Readings of all beams; beams the controller never reads are not cast (no return)."""
+        """Readings ``(beams, n)``; beams the controller never reads are not cast (no return)."""
         true = np.full((x.shape[0], len(beams)), np.inf)
         if cast_beams:
             true[:, cast_cols] = beam_ranges_lanes(x, y, phi, veh, world, cast_beams)
-        return lidar.measure(true, meas_rng)
+        # measured lane-major (the noise draws' order), kept beam-major (contiguous readings)
+        return np.ascontiguousarray(lidar.measure(true, meas_rng).T)
     rng: _Presampled | None = None
     if noise:
         rng = _Presampled(list(seeds) if seeds is not None else [0] * n_all)
@@ -1065,7 +1066,7 @@ def run_batch(
             lane, x, y, phi, s_meas = lane[keep], x[keep], y[keep], phi[keep], s_meas[keep]
             n_steps, steer_prev = n_steps[keep], steer_prev[keep]
             first_change, last_fired, state = first_change[keep], last_fired[keep], state[keep]
-            ranges, thr, lower = ranges[keep], thr[:, keep], lower[:, keep]
+            ranges, thr, lower = ranges[:, keep], thr[:, keep], lower[:, keep]
             creach = creach[keep]
             world = world.take(keep)
             controller.take(keep)
@@ -1077,7 +1078,7 @@ def run_batch(
         some_dead = False  # whether a lane ended in this step (else alive is all True)
         t = k * dt
         # -- 1. controller tick ----------------------------------------------------
-        readings: dict[str, FloatArray] = {b: ranges[:, j] for j, b in enumerate(beams)}
+        readings: dict[str, FloatArray] = dict(zip(beams, ranges, strict=True))
         if rng is not None:
             z = rng.standard_normal((n,))
             readings["heading"] = wrap_angle_np(phi + compass.sigma * z)
