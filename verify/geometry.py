@@ -122,13 +122,14 @@ class _Spec:
     table: Table
     start: Transition
     earlier: tuple[Transition, ...]
-    latch: Transition
+    path: tuple[Transition, ...]
     arc1: State
     arc2: State
     exits: tuple[Transition, ...]
     stops: tuple[Transition, ...]
     gap: str
     lateral: str
+    planned: str
     W: float
     L: float
     l: float
@@ -155,11 +156,11 @@ def _spec(table: Table, cfg: GeometryConfig) -> _Spec:
     if missing:
         raise GeometryUnavailable(f"vehicle constants missing: {', '.join(missing)}")
     start = table.transition(man.start)
-    entering = [t for t in table.transitions if t.target == start.source and t.assignments]
-    if len(entering) != 1:
+    path = _nominal_path(table, start.source)
+    if path is None:
         raise GeometryUnavailable(
-            f"expected exactly one transition with assignments entering {start.source} "
-            f"(the latch of Eq. 5), found {len(entering)}"
+            f"the start transition's source state {start.source} is not reachable from the "
+            f"initial state {table.initial.name}"
         )
     arc1, arc2 = table.state(man.arcs[0]), table.state(man.arcs[1])
     exits = tuple(t for t in table.outgoing(arc1.name) if t.target == arc2.name)
@@ -171,13 +172,14 @@ def _spec(table: Table, cfg: GeometryConfig) -> _Spec:
         table=table,
         start=start,
         earlier=tuple(t for t in table.outgoing(start.source) if t.index < start.index),
-        latch=entering[0],
+        path=path,
         arc1=arc1,
         arc2=arc2,
         exits=exits,
         stops=table.outgoing(arc2.name),
         gap=man.gap,
         lateral=man.lateral,
+        planned=man.planned,
         W=W,
         L=L,
         l=float(k["l"]),
@@ -193,9 +195,53 @@ def _spec(table: Table, cfg: GeometryConfig) -> _Spec:
     )
 
 
-def _readings_at_I(sp: _Spec, d: float) -> dict[str, float]:
-    """Ideal readings at I: SR1/SF1 look right at the front car's left side (DESIGN.md)."""
-    return {"SR1": sp.W / 2 + d, "SF1": sp.W / 2 + d, "heading": 0.0, "odometer": 0.0}
+def _nominal_path(table: Table, target: str) -> tuple[Transition, ...] | None:
+    """The nominal path from the initial state to ``target``: a shortest path in the state
+    graph (breadth first, transitions in file order), e.g. SEARCH -S1.gap-start-> MEASURE
+    -S1.gap-found-> POSITION -S2.stop-> PLAN."""
+    start = table.initial.name
+    prev: dict[str, tuple[str, Transition] | None] = {start: None}
+    todo = [start]
+    while todo:
+        nxt: list[str] = []
+        for st in todo:
+            for t in table.outgoing(st):
+                if t.target not in prev:
+                    prev[t.target] = (st, t)
+                    nxt.append(t.target)
+        todo = nxt
+    if target not in prev:
+        return None
+    out: list[Transition] = []
+    node = target
+    while (step := prev[node]) is not None:
+        node, t = step
+        out.append(t)
+    return tuple(reversed(out))
+
+
+def _gap_index(sp: _Spec) -> int | None:
+    """Index in the nominal path of the last transition assigning the gap register."""
+    idx = None
+    for i, t in enumerate(sp.path):
+        if any(a.register == sp.gap for a in t.assignments):
+            idx = i
+    return idx
+
+
+def _odometer_on_path(sp: _Spec, i: int, p: Any) -> Any:
+    """Ideal odometer at the i-th transition of the nominal path: the reference's x in the
+    frame of Eq. 5 plus p + L (0 where the gap begins, p where it ends, p + L at I)."""
+    g = _gap_index(sp)
+    if g is None or i > g:
+        return p + sp.L
+    return p if i == g else p * 0
+
+
+def _readings(sp: _Spec, d: Any) -> dict[str, Any]:
+    """Ideal readings along steps 1 and 2: SR1/SF1 look right at the parked row's left side
+    (DESIGN.md), heading 0 (the odometer is :func:`_odometer_on_path`)."""
+    return {"SR1": sp.W / 2 + d, "SF1": sp.W / 2 + d, "heading": 0.0}
 
 
 # ----------------------------------------------------------------------------- floats
@@ -216,30 +262,32 @@ class _Q:
     gamma: float
     switch: float | None
     error: str | None = None
+    length: float = math.nan  # planned length q of the S: F = (-q, -(W + d)) [mm]
 
     @property
     def R_eq5(self) -> float:  # noqa: N802 - the paper's symbol
         h = self.registers.get("_h", math.nan)
-        return (h * h + self.p**2) / (4 * h)
+        q = self.length if math.isfinite(self.length) else self.p
+        return (h * h + q**2) / (4 * h)
 
     def layout(self, sp: _Spec) -> plane.Layout:
         return plane.Layout(sp.W, sp.L, sp.b, self.d, self.p, sp.cfg.kerb_gap, sp.x_front)
 
     def path(self) -> plane.Path:
-        return plane.Path(self.r1, self.r2, self.gamma)
+        return plane.Path(self.r1, self.r2, self.gamma, self.length)
 
     def summary(self) -> dict[str, Any]:
-        h = self.registers["_h"]
         out: dict[str, Any] = {
             "d": self.d,
             "p": self.p,
             "R": self.registers.get("R", math.nan),
-            "R_eq5": (h * h + self.p**2) / (4 * h),
+            "R_eq5": self.R_eq5,
             "admitted": self.admitted,
             "steer1_deg": math.degrees(self.steer1),
             "steer2_deg": math.degrees(self.steer2),
             "r1": self.r1,
             "r2": self.r2,
+            "q": self.length,
             "gamma_deg": math.degrees(self.gamma),
             "switch_deg": None if self.switch is None else math.degrees(self.switch),
         }
@@ -256,22 +304,31 @@ class _Floats:
         t = sp.table
         self.consts = dict(t.constants)
         self.inputs = {i.name for i in t.inputs}
-        self.latch = [(a.register, compile_scalar(a.expr)) for a in sp.latch.assignments]
+        self.path = [[(a.register, compile_scalar(a.expr)) for a in t.assignments]
+                     for t in sp.path]
         self.start = compile_scalar(sp.start.guard)
         self.earlier = [compile_scalar(x.guard) for x in sp.earlier]
         self.steer1 = compile_scalar(sp.arc1.outputs["steer"])
         self.steer2 = compile_scalar(sp.arc2.outputs["steer"])
         self.exits = [compile_scalar(x.guard) for x in sp.exits]
+        self.stops = [(x, compile_scalar(x.guard)) for x in sp.stops]
 
     def env(self, d: float, p: float) -> dict[str, float]:
+        """Constants, registers at I (the nominal path's assignments run in order on the
+        ideal readings) and the ideal readings at I."""
         sp = self.sp
         env: dict[str, float] = dict(self.consts)
         env.update(sp.table.initial_registers)
         env.update({i: math.nan for i in self.inputs})
-        env.update(_readings_at_I(sp, d))
+        env.update(_readings(sp, d))
         env[sp.gap] = p
-        for reg, f in self.latch:
-            env[reg] = float(f(env))
+        for i, assigns in enumerate(self.path):
+            env["odometer"] = float(_odometer_on_path(sp, i, p))
+            for reg, f in assigns:
+                env[reg] = float(f(env))
+            if any(reg == sp.gap for reg, _ in assigns):
+                env[sp.gap] = p  # the measured gap is the true gap, whatever the odometer model
+        env["odometer"] = float(_odometer_on_path(sp, len(self.path), p))
         return env
 
     def at(self, d: float, p: float, *, with_switch: bool = True) -> _Q:
@@ -288,35 +345,57 @@ class _Floats:
         t1, t2 = math.tan(s1), math.tan(s2)
         r1 = sp.l / -t1 if t1 < 0 else math.inf
         r2 = sp.l / t2 if t2 > 0 else math.inf
-        gamma = math.atan2(p, r1 + r2 - h) if math.isfinite(r1 + r2) else math.nan
+        q = float(env[sp.planned])
+        gamma = math.atan2(q, r1 + r2 - h) if math.isfinite(r1 + r2) else math.nan
         regs = {r.name: float(env[r.name]) for r in sp.table.registers}
         regs["_h"] = h
-        sw = self.switch(env) if with_switch else None
-        return _Q(d, p, regs, admitted, s1, s2, r1, r2, gamma, sw)
+        regs["_odometer_I"] = env["odometer"]
+        sw = self.switch(env, r1) if with_switch else None
+        return _Q(d, p, regs, admitted, s1, s2, r1, r2, gamma, sw, length=q)
 
-    def exit_true(self, env: Mapping[str, float], heading: float) -> bool:
+    def exit_true(self, env: Mapping[str, float], heading: float, r1: float) -> bool:
+        """Whether an arc-1 exit guard holds at ``heading`` on the ideal arc 1 (the odometer
+        has decreased by the arc length r1 * heading since I)."""
         e = dict(env)
         e["heading"] = heading
+        e["odometer"] = env["odometer"] - r1 * heading
         try:
             return any(bool(g(e)) for g in self.exits)
         except (EvalError, ArithmeticError, ValueError):
             return False
 
-    def switch(self, env: Mapping[str, float]) -> float | None:
+    def stop_true(self, env: Mapping[str, float], heading: float, q: _Q,
+                  inputs: frozenset[str] = frozenset({"heading", "odometer"})) -> bool:
+        """Whether an arc-2 exit guard reading only ``inputs`` holds at ``heading`` on the
+        ideal arc 2 (extended past F to negative headings)."""
+        e = dict(env)
+        e["heading"] = heading
+        e["odometer"] = env["odometer"] - q.r1 * q.gamma - q.r2 * (q.gamma - heading)
+        for t, g in self.stops:
+            if not t.guard.names() & self.inputs <= inputs:
+                continue
+            try:
+                if bool(g(e)):
+                    return True
+            except (EvalError, ArithmeticError, ValueError):
+                continue
+        return False
+
+    def switch(self, env: Mapping[str, float], r1: float) -> float | None:
         """Heading [rad] in [0, pi/2] where the arc-1 exit guard first holds (scan, bisection)."""
         if not self.exits:
             return None
         n = 400
         prev = 0.0
-        if self.exit_true(env, 0.0):
+        if self.exit_true(env, 0.0, r1):
             return 0.0
         for i in range(1, n + 1):
             a = (math.pi / 2) * i / n
-            if self.exit_true(env, a):
+            if self.exit_true(env, a, r1):
                 lo, hi = prev, a
                 for _ in range(60):
                     mid = (lo + hi) / 2
-                    if self.exit_true(env, mid):
+                    if self.exit_true(env, mid, r1):
                         hi = mid
                     else:
                         lo = mid
@@ -369,6 +448,8 @@ class _Sym:
     t2: z3.ArithRef
     r1: z3.ArithRef
     r2: z3.ArithRef
+    q: z3.ArithRef  # planned length of the S: F = (-q, -(W + d))
+    odo_I: z3.ArithRef  # noqa: N815 - ideal odometer at I
     domain: list[z3.BoolRef] = field(default_factory=list)
 
     @property
@@ -382,24 +463,22 @@ def _sym(sp: _Spec, prefix: str) -> _Sym:
     d, p = z3.Real(f"{prefix}.d"), z3.Real(f"{prefix}.p")
     domain = [d >= rational(sp.d_lo), d <= rational(sp.d_hi),
               p >= rational(sp.p_lo), p <= rational(sp.p_hi)]
-    env: dict[str, Any] = {}
-    for r in t.registers:
-        v = tr.fresh(f"reg.{r.name}")
-        if r.lo is not None:
-            tr.add(v >= rational(r.lo))
-        if r.hi is not None:
-            tr.add(v <= rational(r.hi))
-        env[r.name] = v
+    env: dict[str, Any] = {r.name: rational(r.init) for r in t.registers}
     env[sp.gap] = p
     w = rational(sp.W / 2)
-    ideal = {"SR1": w + d, "SF1": w + d, "heading": Ang(z3.RealVal(0), z3.RealVal(1)),
-             "odometer": z3.RealVal(0)}
+    ideal = {"SR1": w + d, "SF1": w + d, "heading": Ang(z3.RealVal(0), z3.RealVal(1))}
     for i in t.inputs:
         if i.name in ideal:
             env[i.name] = ideal[i.name]
-    for a in sp.latch.assignments:
-        val = tr.num(a.expr, env)
-        env[a.register] = val if isinstance(val, Ang) else tr.define(f"latch.{a.register}", val)
+    for k, tn in enumerate(sp.path):
+        env["odometer"] = z3.simplify(_odometer_on_path(sp, k, p))
+        for a in tn.assignments:
+            val = tr.num(a.expr, env)
+            env[a.register] = (val if isinstance(val, Ang)
+                               else tr.define(f"{tn.id}.{a.register}", val))
+        if any(a.register == sp.gap for a in tn.assignments):
+            env[sp.gap] = p  # the measured gap is the true gap
+    odo_I = z3.simplify(_odometer_on_path(sp, len(sp.path), p))  # noqa: N806
     # inputs are not readable after the latch unless the caller binds them again
     after = {k: v for k, v in env.items() if k not in {i.name for i in t.inputs}}
     admitted = z3.And(tr.bool(sp.start.guard, after),
@@ -409,7 +488,10 @@ def _sym(sp: _Spec, prefix: str) -> _Sym:
     l_ = rational(sp.l)
     r1 = z3.simplify(reciprocal_times(l_, -t1))
     r2 = z3.simplify(reciprocal_times(l_, t2))
-    return _Sym(sp, tr, d, p, after, admitted, t1, t2, r1, r2, domain)
+    q = after[sp.planned]
+    if isinstance(q, Ang):
+        raise Unsupported(f"the planned length '{sp.planned}' is an angle")
+    return _Sym(sp, tr, d, p, after, admitted, t1, t2, r1, r2, q, odo_I, domain)
 
 
 @dataclass(frozen=True)
@@ -551,8 +633,8 @@ class _Run:
             sy = _sym(sp, "tan")
         except Unsupported as exc:
             return _unknown(rid, loc, str(exc))
-        h, p, r1, r2 = sy.h, sy.p, sy.r1, sy.r2
-        D2 = p * p + (r1 + r2 - h) ** 2  # noqa: N806
+        h, q, r1, r2 = sy.h, sy.q, sy.r1, sy.r2
+        D2 = q * q + (r1 + r2 - h) ** 2  # noqa: N806
         S2 = (r1 + r2) ** 2  # noqa: N806
         eps = rational(self.eps)
         bad = z3.Or(sy.t1 >= 0, sy.t2 <= 0, D2 - S2 > eps * S2, S2 - D2 > eps * S2)
@@ -563,7 +645,7 @@ class _Run:
         def err(q: _Q) -> float:
             h_ = sp.W + q.d
             s = q.r1 + q.r2
-            return abs(q.p**2 + (s - h_) ** 2 - s * s) / (s * s)
+            return abs(q.length**2 + (s - h_) ** 2 - s * s) / (s * s)
 
         def confirm(q: _Q) -> bool:
             return q.admitted and (not (q.steer1 < 0 < q.steer2) or err(q) > self.eps)
@@ -574,20 +656,21 @@ class _Run:
                         f"(steer {math.degrees(q.steer1):.2f} deg, "
                         f"{math.degrees(q.steer2):.2f} deg)")
             h_ = sp.W + q.d
-            dist = math.hypot(q.p, q.r1 + q.r2 - h_)
+            dist = math.hypot(q.length, q.r1 + q.r2 - h_)
             return (f"at d={q.d:.1f} mm, p={q.p:.1f} mm the arcs' circles are not tangent: "
                     f"|O_I O_F| = {dist:.2f} mm but r1 + r2 = {q.r1 + q.r2:.2f} mm "
-                    f"(r1 = {q.r1:.2f}, r2 = {q.r2:.2f}, Eq. 5 R = {q.R_eq5:.2f}); the S does "
-                    "not end at F with heading 0")
+                    f"(r1 = {q.r1:.2f}, r2 = {q.r2:.2f}, Eq. 5 R = {q.R_eq5:.2f}, planned length "
+                    f"q = {q.length:.2f}); the S does not end at F = (-q, -(W+d)) with heading 0")
 
         res = self.result(
             rid, loc, out,
             proved_msg=("for every admitted (d, p) arc 1 turns right and arc 2 left, and their "
                         "circles (through I and through F) are tangent: |O_I O_F| = r1 + r2, so "
-                        "the S ends at F = (-p, -(W+d)) with heading 0"),
+                        f"the S ends at F = (-{sp.planned}, -(W+d)) with heading 0"),
             violated_msg=vmsg, confirm=confirm, reason=why,
             extra={"r1": str(r1), "r2": str(r2), "rel_tol": self.eps,
-                   "latch": sp.latch.id, "arcs": [sp.arc1.name, sp.arc2.name]},
+                   "path": [x.id for x in sp.path], "planned": sp.planned,
+                   "arcs": [sp.arc1.name, sp.arc2.name]},
             predicted="the S-path misses F",
         )
         self.tangent_proved = res.verdict is Verdict.PROVED
@@ -602,22 +685,28 @@ class _Run:
         loc = _loc(sp.exits[0].guard_loc)
         try:
             sy = _sym(sp, "sw")
-            s, c = z3.Real("sw.s"), z3.Real("sw.c")
+            hd = sy.tr.angle_var("sw.heading")
+            s, c = hd.s, hd.c
             env = dict(sy.env)
-            env["heading"] = Ang(s, c)
+            env["heading"] = Ang(s, c)  # the radian only where the guard needs it
+            if any("odometer" in x.guard.names() for x in sp.exits):
+                # ideal odometer on arc 1: it decreases by the arc length r1 * heading
+                assert hd.rad is not None
+                env["odometer"] = sy.odo_I - sy.r1 * hd.rad
+                env["heading"] = hd
             ex = z3.Or(*[sy.tr.bool(x.guard, env) for x in sp.exits])
         except Unsupported as exc:
             return _unknown(rid, loc, str(exc))
-        h, p, r1, r2 = sy.h, sy.p, sy.r1, sy.r2
+        h, q, r1, r2 = sy.h, sy.q, sy.r1, sy.r2
         D = sy.tr.fresh("dist")  # noqa: N806
-        sy.tr.add(z3.And(D >= 0, D * D == p * p + (r1 + r2 - h) ** 2))
-        unit = [s * s + c * c == 1, s >= 0, c >= 0]
+        sy.tr.add(z3.And(D >= 0, D * D == q * q + (r1 + r2 - h) ** 2))
+        unit = [s >= 0]
         eps = rational(self.eps)
         base = [*sy.domain, *sy.tr.side, sy.admitted, *unit, r1 + r2 - h > 0]
         why = _validity(sy, [sy.admitted, *unit], self.budget)
         watch = {"d": sy.d, "p": sy.p, "sin_heading": s}
-        early = _check([*base, s * D <= p * (1 - eps), ex], self.budget, watch)
-        late = _check([*base, s * D >= p * (1 + eps), z3.Not(ex)], self.budget, watch)
+        early = _check([*base, s * D <= q * (1 - eps), ex], self.budget, watch)
+        late = _check([*base, s * D >= q * (1 + eps), z3.Not(ex)], self.budget, watch)
         out = early if early.verdict is not Verdict.PROVED else late
         which = "early" if out is early else "late"
         out = replace(out, seconds=early.seconds + late.seconds)
@@ -641,7 +730,9 @@ class _Run:
         return self.result(
             rid, loc, out,
             proved_msg=("for every admitted (d, p) the arc-1 exit guard first holds exactly at the "
-                        "tangent heading gamma (sin gamma = p / |O_I O_F|), i.e. at M"),
+                        f"tangent heading gamma (sin gamma = {sp.planned} / |O_I O_F|), i.e. at M"
+                        + (" (the odometer on the ideal arc 1: odometer(I) - r1 * heading)"
+                           if any("odometer" in x.guard.names() for x in sp.exits) else "")),
             violated_msg=vmsg, confirm=confirm, reason=why,
             extra={"early": early.reason, "late": late.reason, "rel_tol": self.eps,
                    "exits": [x.id for x in sp.exits]},
@@ -713,19 +804,20 @@ class _Run:
         h, p = sy.h, sy.p
         r = sy.r1 if arc == 1 else sy.r2
         s, c, u, v = (z3.Real(f"{rid}.{n}") for n in ("s", "c", "u", "v"))
+        q = sy.q  # F = (-q, -h)
         if self.tangent_proved:
-            sweep_end = s * (sy.r1 + sy.r2) <= p
+            sweep_end = s * (sy.r1 + sy.r2) <= q
         else:
             D = sy.tr.fresh("dist")  # noqa: N806
-            sy.tr.add(z3.And(D >= 0, D * D == p * p + (sy.r1 + sy.r2 - h) ** 2))
-            sweep_end = s * D <= p
+            sy.tr.add(z3.And(D >= 0, D * D == q * q + (sy.r1 + sy.r2 - h) ** 2))
+            sweep_end = s * D <= q
         if arc == 1:
             ox, oy = z3.RealVal(0), -r
             xr, yr = -r * s, -r + r * c
             rho2 = u * u + (v + r) ** 2
         else:
-            ox, oy = -p, -h + r
-            xr, yr = -p + r * s, -h + r - r * c
+            ox, oy = -q, -h + r
+            xr, yr = -q + r * s, -h + r - r * c
             rho2 = u * u + (v - r) ** 2
         X = xr + u * c - v * s  # noqa: N806
         Y = yr + u * s + v * c  # noqa: N806
@@ -772,7 +864,7 @@ class _Run:
             if arc == 1 and self.tangent_proved:
                 # on arc 1 the lowest corner's y, -r + (r - W/2) cos a - b sin a, decreases with a
                 # (r >= W/2): its minimum is at the switch heading gamma
-                sg, cg = p / (sy.r1 + sy.r2), (sy.r1 + sy.r2 - h) / (sy.r1 + sy.r2)
+                sg, cg = q / (sy.r1 + sy.r2), (sy.r1 + sy.r2 - h) / (sy.r1 + sy.r2)
                 certs.append(("lowest corner at M",
                               z3.Or(r < w, -r + (r - w) * cg - b * sg < kerb_y),
                               "the body's lowest corner descends monotonically along arc 1 and "
@@ -850,25 +942,44 @@ class _Run:
         except Unsupported as exc:
             return _unknown(rid, loc, str(exc), "warning")
         b, xf = rational(sp.b), rational(sp.x_front)
-        gap = (-sy.p - b) - (xf - sy.p)
+        gap = (-sy.q - b) - (xf - sy.p)  # F = (-q, -h); the rear car's front at x_front - p
+        why = _validity(sy, [sy.admitted], self.budget)
         out = _check([*sy.domain, *sy.tr.side, sy.admitted, gap <= 0], self.budget,
                      {"d": sy.d, "p": sy.p})
         stop = _stop_samples(self)
 
         def gap_f(q: _Q) -> float:
-            return (-q.p - sp.b) - (sp.x_front - q.p)
+            return (-q.length - sp.b) - (sp.x_front - q.p)
+
+        samples = []
+        for frac in (0.15, 0.40):
+            dd = frac * sp.W
+            ps = _first(_admits(self.fl, dd), sp.p_lo, sp.p_hi)
+            if ps is not None:
+                qq = self.fl.at(dd, ps, with_switch=False)
+                samples.append({"d": dd, "p": ps, "q": qq.length, "gap_mm": gap_f(qq)})
+        ex = (f" (e.g. {samples[0]['gap_mm']:.1f} mm at d={samples[0]['d']:.1f} mm, "
+              f"p={samples[0]['p']:.1f} mm)") if samples else ""
+
+        def vmsg(q: _Q) -> str:
+            what = ("exactly the rear car's front bumper" if abs(gap_f(q)) < 1e-6
+                    else f"beyond the rear car's front bumper at x = {sp.x_front - q.p:.1f} mm")
+            return (f"at F (d={q.d:.1f} mm, p={q.p:.1f} mm, planned length "
+                    f"{sp.planned} = {q.length:.1f} mm) the rear bumper is at "
+                    f"x = {-q.length - sp.b:.1f} mm, {what} "
+                    f"(gap {gap_f(q):.1f} mm): under DESIGN.md's reading (rear bumpers level at I) "
+                    "the ideal S ends in contact with the rear car; the table's step-4 stop "
+                    "ends arc 2 before F")
 
         return self.result(
             rid, loc, out,
-            proved_msg="at F the rear bumper keeps a positive gap to the rear car",
-            violated_msg=lambda q: (
-                f"at F (d={q.d:.1f} mm, p={q.p:.1f} mm) the rear bumper is at "
-                f"x = {-q.p - sp.b:.1f} mm, exactly the rear car's front bumper "
-                f"(gap {gap_f(q):.1f} mm): under DESIGN.md's reading (rear bumpers level at I) the "
-                "ideal S of Eq. 5 ends in contact with the rear car; the table's step-4 stop "
-                "ends arc 2 before F"),
+            proved_msg=("at F = (-" + sp.planned + ", -(W+d)) the rear bumper keeps a positive gap "
+                        f"{sp.gap} - {sp.planned} - b - x_front to the rear car for every admitted "
+                        "(d, p)" + ex),
+            violated_msg=vmsg, reason=why,
             confirm=lambda q: q.admitted and gap_f(q) <= 0, severity="warning",
-            extra={"front_gap_at_F": "p - L + b + x_front", "kerb_gap_at_F": sp.cfg.kerb_gap,
+            extra={"front_gap_at_F": "q - L + b + x_front", "kerb_gap_at_F": sp.cfg.kerb_gap,
+                   "rear_gap_at_F": "p - q - b - x_front", "samples": samples,
                    "step4_stop": stop},
             predicted="touches the rear car at F",
         )

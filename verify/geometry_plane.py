@@ -3,9 +3,10 @@
 Frame of Eq. 5 of the seed paper (see ``docs/geometry.md``): the reference
 (rear-axle centre) starts at ``I = (0, 0)`` with heading 0, ``x`` along the kerb,
 ``y`` to the left. Arc 1 turns about ``O_I = (0, -r1)``, arc 2 about
-``O_F = (-p, -h + r2)`` with ``h = W + d``; on both arcs the pose with heading
+``O_F = (-q, -h + r2)`` with ``h = W + d`` and ``q`` the planned length of the S
+(the gap ``p`` unless the table plans a shorter S); on both arcs the pose with heading
 ``a`` in ``[0, gamma]`` is the pose at the arc's heading-0 end (``I`` for arc 1,
-``F = (-p, -h)`` for arc 2) rotated counter-clockwise by ``a`` about the centre.
+``F = (-q, -h)`` for arc 2) rotated counter-clockwise by ``a`` about the centre.
 
 Parked cars (same size as the moving car) occupy ``y in [-h - W/2, -h + W/2]``;
 the front car ``x in [x_front, x_front + L]``, the rear car
@@ -88,14 +89,23 @@ class Layout:
 
 @dataclass(frozen=True)
 class Path:
-    """The two arcs: radii [mm] and the switch heading gamma [rad]."""
+    """The two arcs: radii [mm], the switch heading gamma [rad] and the planned length.
+
+    ``length`` is the planned length of the S along the kerb [mm]: the S ends at
+    ``F = (-length, -h)``; ``None`` means the gap ``p`` (the S of Eq. 5).
+    """
 
     r1: float
     r2: float
     gamma: float
+    length: float | None = None
+
+    def q(self, lay: Layout) -> float:
+        """The planned length [mm] (``F = (-q, -h)``)."""
+        return lay.p if self.length is None else self.length
 
     def centre(self, arc: int, lay: Layout) -> tuple[float, float]:
-        return (0.0, -self.r1) if arc == 1 else (-lay.p, -lay.h + self.r2)
+        return (0.0, -self.r1) if arc == 1 else (-self.q(lay), -lay.h + self.r2)
 
     def pose(self, arc: int, a: float, lay: Layout) -> tuple[float, float, float]:
         """Reference point and heading at heading ``a`` on ``arc`` [mm, rad]."""
@@ -103,7 +113,7 @@ class Path:
             r = self.r1
             return (-r * math.sin(a), -r + r * math.cos(a), a)
         r = self.r2
-        return (-lay.p + r * math.sin(a), -lay.h + r - r * math.cos(a), a)
+        return (-self.q(lay) + r * math.sin(a), -lay.h + r - r * math.cos(a), a)
 
 
 def body(x: float, y: float, phi: float, lay: Layout) -> shapely.Polygon:
@@ -148,6 +158,7 @@ def closed_form(lay: Layout, path: Path) -> dict[str, Margin]:
     """
     b, L, w, h, p, g = lay.b, lay.L, lay.w, lay.h, lay.p, path.gamma
     xf, r1, r2 = lay.x_front, path.r1, path.r2
+    q = path.q(lay)  # F = (-q, -h)
     out: dict[str, Margin] = {}
     # arc 1, front car: its rear-left corner C vs the inner radius r1 - W/2 about O_I
     y_top = r1 - h + w
@@ -173,8 +184,8 @@ def closed_form(lay: Layout, path: Path) -> dict[str, Margin]:
     # arc 2, rear car: smallest x (rear-left corner) vs the rear car's front
     m, t = max_sc(-(r2 - w), b, g)
     out["rear-car.arc2"] = Margin(
-        (-p - m) - (xf - p), t == 0.0, math.degrees(t),
-        "-p - max_a(b cos a - (r2 - W/2) sin a) - (x_front - p)",
+        (-q - m) - (xf - p), t == 0.0, math.degrees(t),
+        "-q - max_a(b cos a - (r2 - W/2) sin a) - (x_front - p), q the planned length",
     )
     # arc 2, kerb: lowest point (rear-right corner)
     m, t = max_sc(b, r2 + w, g)
@@ -183,7 +194,7 @@ def closed_form(lay: Layout, path: Path) -> dict[str, Margin]:
         "r2 + W/2 + kerb_gap - max_a(b sin a + (r2 + W/2) cos a)",
     )
     # arc 2, front car: its nearest point to O_F vs the body's outer radius about O_F
-    ox, oy = -p, -h + r2
+    ox, oy = -q, -h + r2
     x0, y0, x1, y1 = lay.box("front-car")
     dx = max(x0 - ox, 0.0, ox - x1)
     dy = max(y0 - oy, 0.0, oy - y1)

@@ -23,6 +23,15 @@ comparisons of angles
     ``a >= b`` becomes ``sin a >= sin b``, which is exact when both angles lie in
     [-pi/2, pi/2]; the condition ``cos a >= 0 and cos b >= 0`` is recorded in
     :attr:`Trans.valid` so that the caller proves it or reports ``unknown``.
+an angle used as a number (``R * asin(x)``, an arc length; ``heading`` compared
+with a register)
+    its radian ``t``, a fresh real (:meth:`Trans.radians`) linked soundly to its
+    ``(s, c)``: ``|t| <= 1.5708``, ``sin t <= t <= tan t`` (for ``s >= 0``, mirrored
+    below), and, against every other radian atom ``u`` of the context, the order
+    of the sines is the order of the radians (``s_t < s_u <=> t < u``,
+    ``s_t = s_u <=> t = u``: sin is strictly increasing on [-pi/2, pi/2]); valid
+    when ``cos >= 0`` (recorded in :attr:`Trans.valid`). Sums of angles that both
+    have radians get the sum of the radians.
 a number used as an angle (``30 deg`` compared with a heading)
     its sine and cosine evaluated in floats, as exact rationals (recorded in
     :attr:`Trans.approximations`).
@@ -76,10 +85,16 @@ def to_float(val: Any) -> float:
 
 @dataclass(frozen=True)
 class Ang:
-    """An angle as its sine and cosine (z3 reals)."""
+    """An angle as its sine and cosine (z3 reals); ``rad`` its value in radians once
+    :meth:`Trans.radians` has introduced it."""
 
     s: z3.ArithRef
     c: z3.ArithRef
+    rad: z3.ArithRef | None = None
+
+
+#: A rational just above pi/2 (a sound bound of the radian of an angle with cos >= 0).
+HALF_PI_UP = z3.RealVal("15708/10000")
 
 
 Value = Any  # z3.ArithRef | z3.BoolRef | Ang
@@ -125,7 +140,10 @@ class Trans:
     side_weak: list[z3.BoolRef] = field(default_factory=list)
     valid: list[tuple[str, z3.BoolRef]] = field(default_factory=list)
     approximations: set[str] = field(default_factory=set)
+    atoms: list[Ang] = field(default_factory=list)
     _n: int = 0
+    _rad: dict[int, Ang] = field(default_factory=dict)
+    _keep: list[Ang] = field(default_factory=list)
 
     def add(self, fact: z3.BoolRef, when: z3.BoolRef | None = None) -> None:
         """Record a defining constraint ``fact`` that holds wherever ``when`` does."""
@@ -148,6 +166,46 @@ class Trans:
         return v
 
     # -- angles ------------------------------------------------------------------
+
+    def angle_var(self, base: str, *, s: z3.ArithRef | None = None,
+                  c: z3.ArithRef | None = None) -> Ang:
+        """A fresh angle on the unit circle with ``cos >= 0`` and its radian atom."""
+        s = self.fresh(f"{base}.sin") if s is None else s
+        c = self.fresh(f"{base}.cos") if c is None else c
+        self.add(z3.And(s * s + c * c == 1, c >= 0))
+        return self._atom(Ang(s, c), base)
+
+    def radians(self, a: Ang, what: str) -> z3.ArithRef:
+        """The radian value of an angle (a fresh atom, linked soundly to its sin/cos)."""
+        if a.rad is not None:
+            return a.rad
+        hit = self._rad.get(id(a))
+        if hit is not None and hit.rad is not None:
+            return hit.rad
+        self.valid.append((f"angle '{what}' outside [-90 deg, 90 deg] (its radian is "
+                           "only linked to its sine there)", a.c >= 0))
+        out = self._atom(a, "rad")
+        self._rad[id(a)] = out
+        assert out.rad is not None
+        return out.rad
+
+    def _atom(self, a: Ang, base: str) -> Ang:
+        t = self.fresh(f"{base}.rad")
+        s, c = a.s, a.c
+        ok = c >= 0
+        link = z3.And(
+            t <= HALF_PI_UP, t >= -HALF_PI_UP,
+            z3.If(s >= 0, z3.And(s <= t, t * c <= s), z3.And(t <= s, s <= t * c)),
+        )
+        self.add(link, ok)
+        for b in self.atoms:
+            assert b.rad is not None
+            mono = z3.And((s < b.s) == (t < b.rad), (s == b.s) == (t == b.rad))
+            self.add(mono, z3.And(ok, b.c >= 0))
+        out = Ang(s, c, t)
+        self.atoms.append(out)
+        self._keep.append(a)  # keeps id(a) of the cache unique
+        return out
 
     def as_angle(self, v: Value, what: str) -> Ang:
         if isinstance(v, Ang):
@@ -209,62 +267,88 @@ class Trans:
             if e.op == "not":
                 return z3.Not(a)
             if isinstance(a, Ang):
-                return Ang(-a.s, a.c)
+                return Ang(-a.s, a.c, None if a.rad is None else -a.rad)
             return -a
         if isinstance(e, Binary):
             a, b = self._val(e.left, env), self._val(e.right, env)
             if isinstance(a, Ang) or isinstance(b, Ang):
-                if e.op not in ("+", "-"):
-                    raise Unsupported(f"'{e}': only sums and differences of angles are exact")
+                mixed = any(not isinstance(v, Ang) and _numeral(v) is None for v in (a, b))
+                if e.op in ("*", "/", "**") or mixed:
+                    # an angle used as a number: its radian
+                    if isinstance(a, Ang):
+                        a = self.radians(a, str(e.left))
+                    if isinstance(b, Ang):
+                        b = self.radians(b, str(e.right))
+                    return self._arith(e, a, b)
                 x, y = self.as_angle(a, str(e)), self.as_angle(b, str(e))
                 if e.op == "-":
-                    y = Ang(-y.s, y.c)
-                return Ang(z3.simplify(x.s * y.c + x.c * y.s), z3.simplify(x.c * y.c - x.s * y.s))
-            if e.op == "+":
-                return a + b
-            if e.op == "-":
-                return a - b
-            if e.op == "*":
-                return a * b
-            if e.op == "/":
-                self.valid.append((f"division by zero in '{e}'", b != 0))
-                return a / b
-            assert isinstance(e.right, Num)
-            if e.right.value == 0.5:
-                return self._sqrt(a)
-            out: z3.ArithRef = z3.RealVal(1)
-            for _ in range(int(e.right.value)):
-                out = out * a
-            return z3.simplify(out) if int(e.right.value) == 0 else out
+                    y = Ang(-y.s, y.c, None if y.rad is None else -y.rad)
+                rad = None
+                if x.rad is not None and y.rad is not None:
+                    rad = x.rad + y.rad
+                return Ang(z3.simplify(x.s * y.c + x.c * y.s), z3.simplify(x.c * y.c - x.s * y.s),
+                           rad)
+            return self._arith(e, a, b)
         if isinstance(e, Compare):
-            a, b = self._val(e.left, env), self._val(e.right, env)
-            if isinstance(a, Ang) or isinstance(b, Ang):
-                x, y = self.as_angle(a, str(e)), self.as_angle(b, str(e))
-                self.valid.append((f"angle comparison '{e}' outside [-90 deg, 90 deg]",
-                                   z3.And(x.c >= 0, y.c >= 0)))
-                a, b = x.s, y.s
-            ops = {
-                "<": lambda p, q: p < q,
-                "<=": lambda p, q: p <= q,
-                ">": lambda p, q: p > q,
-                ">=": lambda p, q: p >= q,
-                "==": lambda p, q: p == q,
-                "!=": lambda p, q: p != q,
-            }
-            return ops[e.op](a, b)
+            return self._compare(e, env)
         if isinstance(e, BoolOp):
             parts = [self.bool(v, env) for v in e.values]
             return z3.And(*parts) if e.op == "and" else z3.Or(*parts)
         if isinstance(e, Cond):
-            t = self.bool(e.test, env)
-            x, y = self._val(e.body, env), self._val(e.orelse, env)
-            if isinstance(x, Ang) or isinstance(y, Ang):
-                xa, ya = self.as_angle(x, str(e)), self.as_angle(y, str(e))
-                return Ang(z3.If(t, xa.s, ya.s), z3.If(t, xa.c, ya.c))
-            return z3.If(t, x, y)
+            return self._cond(e, env)
         if isinstance(e, Call):
             return self._call(e, env)
         raise Unsupported(f"unknown expression node {type(e).__name__}")
+
+    def _arith(self, e: Binary, a: Any, b: Any) -> Value:
+        if e.op == "+":
+            return a + b
+        if e.op == "-":
+            return a - b
+        if e.op == "*":
+            return a * b
+        if e.op == "/":
+            self.valid.append((f"division by zero in '{e}'", b != 0))
+            return a / b
+        assert isinstance(e.right, Num)
+        if e.right.value == 0.5:
+            return self._sqrt(a)
+        out: z3.ArithRef = z3.RealVal(1)
+        for _ in range(int(e.right.value)):
+            out = out * a
+        return z3.simplify(out) if int(e.right.value) == 0 else out
+
+    def _compare(self, e: Compare, env: Mapping[str, Value]) -> z3.BoolRef:
+        a, b = self._val(e.left, env), self._val(e.right, env)
+        if isinstance(a, Ang) or isinstance(b, Ang):
+            mixed = any(not isinstance(v, Ang) and _numeral(v) is None for v in (a, b))
+            if mixed:  # an angle against a non-constant number: compare radians
+                if isinstance(a, Ang):
+                    a = self.radians(a, str(e.left))
+                if isinstance(b, Ang):
+                    b = self.radians(b, str(e.right))
+            else:
+                x, y = self.as_angle(a, str(e)), self.as_angle(b, str(e))
+                self.valid.append((f"angle comparison '{e}' outside [-90 deg, 90 deg]",
+                                   z3.And(x.c >= 0, y.c >= 0)))
+                a, b = x.s, y.s
+        ops = {
+            "<": lambda p, q: p < q,
+            "<=": lambda p, q: p <= q,
+            ">": lambda p, q: p > q,
+            ">=": lambda p, q: p >= q,
+            "==": lambda p, q: p == q,
+            "!=": lambda p, q: p != q,
+        }
+        return ops[e.op](a, b)
+
+    def _cond(self, e: Cond, env: Mapping[str, Value]) -> Value:
+        t = self.bool(e.test, env)
+        x, y = self._val(e.body, env), self._val(e.orelse, env)
+        if isinstance(x, Ang) or isinstance(y, Ang):
+            xa, ya = self.as_angle(x, str(e)), self.as_angle(y, str(e))
+            return Ang(z3.If(t, xa.s, ya.s), z3.If(t, xa.c, ya.c))
+        return z3.If(t, x, y)
 
     def _sqrt(self, x: z3.ArithRef) -> z3.ArithRef:
         q = self.fresh("sqrt")
