@@ -449,9 +449,12 @@ class BatchKernel:
         self._dyn_out_state = tuple(
             np.array([(k, o) in self._dynamic_out for k in range(n_s)], dtype=bool)
             for o in OUTPUTS)
+        self._dyn_outputs_any = tuple((j, o) for j, o in enumerate(OUTPUTS)
+                                      if self._dyn_out_state[j].any())
         self._dyn_inputs = np.array(
             [any((k, o) in self._dynamic_out and rd for o, _, _, rd in states[k].outputs)
              for k in range(n_s)], dtype=bool)
+        self._any_dyn_inputs = bool(self._dyn_inputs.any())
         read: set[int] = set()
         for ct in compiled_tr.values():
             read |= set(ct.reads)
@@ -562,6 +565,7 @@ class BatchKernel:
                         sel = sel[ok]
                         fired[sel] = ct.code
                         bs.state[sel] = ct.target
+                        bs.cached[sel] = False
                         pending = pending & ~true
                         if not pending.any():
                             break
@@ -617,8 +621,9 @@ class BatchKernel:
         in_dyn &= live
         if not in_dyn.any():
             return
-        need = ~bs.cached | (fired != NONE) | self._dyn_inputs[st]
-        need &= in_dyn
+        need = in_dyn > bs.cached  # in_dyn and not cached (a fired lane is not cached)
+        if self._any_dyn_inputs:
+            need |= in_dyn & self._dyn_inputs[st]
         if need.any():
             idx = np.flatnonzero(need)
             st_idx = st[idx]
@@ -649,7 +654,7 @@ class BatchKernel:
                         nonfinite[sel] = True
                         bs.error[sel] = self._el_out[(k, oname)]
             bs.cached[idx] = True
-        for j, oname in enumerate(OUTPUTS):
+        for j, oname in self._dyn_outputs_any:
             where = self._dyn_out_state[j][st]
             where &= in_dyn
             np.copyto(out_arr[oname], bs.cache[j], where=where)

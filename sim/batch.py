@@ -1084,8 +1084,11 @@ def run_batch(
             readings["heading"] = wrap_angle_np(phi + compass.sigma * z)
         else:
             readings["heading"] = wrap_angle_np(phi + 0.0)
-        readings["odometer"] = (odo.tick_mm * np.floor(s_meas / odo.tick_mm + 1e-9)
-                                if odo.tick_mm > 0 else s_meas.copy())
+        if odo.tick_mm == 1.0:  # x / 1.0 and 1.0 * x are exact: the same numbers, two ops less
+            readings["odometer"] = np.floor(s_meas + 1e-9)
+        else:
+            readings["odometer"] = (odo.tick_mm * np.floor(s_meas / odo.tick_mm + 1e-9)
+                                    if odo.tick_mm > 0 else s_meas.copy())
         cmd = controller.step(readings, t)
         new_state = np.asarray(controller.states, dtype=np.int64)
         fired = np.asarray(cmd.fired, dtype=np.int64)
