@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 
 from rules.model import Table
 
 from .bmc import Analysis, Options
-from .results import Report, Result
+from .bmc import results as bmc_results
+from .results import Location, Report, Result, Verdict
 
 
 def geometry_hook(table: Table, replay: bool = True,
@@ -34,37 +36,126 @@ def geometry_hook(table: Table, replay: bool = True,
     return list(fn(table, replay=replay, rlimit=options.rlimit, timeout_s=options.timeout))
 
 
-def closed_loop_results(table: Table, *, seconds: float = 0.0) -> list[Result]:
-    """Hook for ``baliza verify``: a short closed-loop counterexample search.
+#: Default budget of the closed-loop search of ``baliza verify``: simulations of the
+#: search phase (shrinking a counterexample may spend as many again).
+SEARCH_BUDGET = 25
+#: Space preset of that search (:data:`verify.search_space.PRESETS`).
+SEARCH_SPACE = "paper"
 
-    Returns no results yet; a search module plugs in here (its results must follow
-    the same verdict rules: ``violated`` only for a replayed, confirmed run).
+
+def _closed_loop_location(table: Table, prop: str, outcome: Any,
+                          fired: list[dict[str, Any]]) -> Location:
+    """The table line most related to a closed-loop counterexample: the violated
+    acceptance criterion, else the transition fired last before a collision (or at
+    all), else the table itself."""
+    if prop == "acceptance":
+        failing = [k for k, ok in outcome.acceptance.criteria.items() if not ok]
+        for c in table.acceptance:
+            if c.id in failing:
+                return Location.of(c.loc)
+    last = None
+    if prop == "no-collision" and outcome.collision is not None:
+        last = outcome.collision.last_transition
+    if not last and fired:
+        last = fired[-1]["rule"]
+    for t in table.transitions:
+        if t.id == last:
+            return Location.of(t.loc)
+    return Location.of(table.loc)
+
+
+def closed_loop_results(table: Table, rules: str | None = None, *,
+                        budget: int = SEARCH_BUDGET, seed: int = 0,
+                        space: str = SEARCH_SPACE) -> list[Result]:
+    """A short closed-loop counterexample search for ``baliza verify``.
+
+    ``verify.search.search`` by the ``hypothesis`` method with ``seed``, at most
+    ``budget`` simulations of the search phase (and as many shrinking) over the
+    ``space`` preset, attacking every property. Deterministic: the budget counts
+    simulations, never seconds. ``rules`` is how the user named the table (the
+    replay command uses it; default: its file).
+
+    * A counterexample (replayed and confirmed by the search) is one ``violated``
+      error ``closed-loop.<property>``; the witness has the values, the
+      ``baliza sim`` replay command, the rules fired and the final pose.
+    * No counterexample is **not** a proof: one ``unknown`` result of severity
+      ``info`` (it neither fails the run nor makes it inconclusive) saying how much
+      was searched. ``proved`` stays reserved for proofs.
+    * ``budget`` 0 disables the search (no results).
     """
-    return []
+    if budget <= 0:
+        return []
+    from .search import fired_rules, search
+    from .search_space import SpaceError, preset_space
+
+    t0 = time.perf_counter()
+    name = rules if rules is not None else table.file
+    try:
+        sp = preset_space(space, table)
+    except SpaceError as exc:
+        return [Result("closed-loop.search", "closed-loop.search", Verdict.UNKNOWN,
+                       Location.of(table.loc), f"closed-loop search not run: {exc}",
+                       severity="info", seconds=time.perf_counter() - t0)]
+    res = search(table, name, sp, method="hypothesis", budget=budget, seed=seed,
+                 shrink_budget=budget)
+    details = {"method": res.method, "seed": seed, "budget": budget, "space": sp.preset,
+               "simulations": res.examples, "search_simulations": res.search_examples,
+               "shrink_simulations": res.shrink_examples, "stopped_by": res.stopped_by}
+    cex = res.counterexample
+    if cex is None:
+        return [Result(
+            "closed-loop.search", "closed-loop.search", Verdict.UNKNOWN,
+            Location.of(table.loc),
+            f"searched {res.examples} simulations of space {sp.preset} "
+            f"({sp.describe()}): no counterexample (a search is not a proof)",
+            severity="info", seconds=time.perf_counter() - t0, details=details)]
+    out = cex.outcome
+    fired = fired_rules(out)
+    data = out.to_json()
+    witness = {
+        "values": {k: (list(v) if isinstance(v, tuple) else v) for k, v in cex.values.items()},
+        "replay": cex.replay,
+        "outcome": out.kind,
+        "rules_fired": fired,
+        "final_pose": data["final_pose"],
+        "min_clearance_mm": data["min_clearance_mm"],
+        "acceptance": dict(out.acceptance.criteria),
+    }
+    return [Result(
+        f"closed-loop.{cex.property}", f"closed-loop.{cex.property}", Verdict.VIOLATED,
+        _closed_loop_location(table, cex.property, out, fired),
+        f"{cex.message} (found by a search of {res.examples} simulations of space "
+        f"{sp.preset}, seed {seed}; replay: {cex.replay})",
+        witness=witness, severity="error", seconds=time.perf_counter() - t0,
+        details=details)]
 
 
 def run_checks(table: Table, options: Options | None = None, *, geometry: bool = False,
-               closed_loop: bool = False) -> Report:
-    """Every check of ``table``; ``geometry``/``closed_loop`` add those families."""
+               closed_loop: bool = False, rules: str | None = None,
+               search_budget: int = SEARCH_BUDGET, search_seed: int = 0) -> Report:
+    """Every check of ``table``; ``geometry``/``closed_loop`` add those families
+    (``rules``, ``search_budget``, ``search_seed``: see :func:`closed_loop_results`)."""
     from .guards import guard_results, vacuity_results
     from .outputs import output_range_results
     from .partial import partial_results
     from .structural import structural_results
+    from .z3terms import fresh_context
 
     t0 = time.perf_counter()
     opts = options or Options()
     results: list[Result] = list(structural_results(table))
-    an = Analysis(table, opts)
-    an.run()
-    from .bmc import results as bmc_results
-
-    results += bmc_results(an)
-    results += guard_results(table, an)
-    results += vacuity_results(table, an)
-    results += partial_results(table, an)
-    results += output_range_results(table, an)
+    # a fresh z3 context: the verdicts do not depend on what ran before in the process
+    with fresh_context():
+        an = Analysis(table, opts)
+        an.run()
+        results += bmc_results(an)
+        results += guard_results(table, an)
+        results += vacuity_results(table, an)
+        results += partial_results(table, an)
+        results += output_range_results(table, an)
+        del an
     if geometry:
         results += geometry_hook(table, options=opts)
     if closed_loop:
-        results += closed_loop_results(table)
+        results += closed_loop_results(table, rules, budget=search_budget, seed=search_seed)
     return Report(table.id, table.file, results, time.perf_counter() - t0)

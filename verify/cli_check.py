@@ -3,7 +3,9 @@
 ``check`` runs the structural, guard, partial-operation and z3 checks
 (reachability, invariants by k-induction and bounded model checking);
 ``verify`` adds the geometry obligations (``verify.geometry``, when present) and
-the closed-loop search hook. Exit codes: 0 all proved, 1 a violated error,
+a short, deterministic closed-loop counterexample search (``--search-budget``
+simulations; a counterexample is a violated error, no counterexample an info
+result: a search is not a proof). Exit codes: 0 all proved, 1 a violated error,
 2 invalid input, 3 inconclusive.
 """
 
@@ -14,6 +16,10 @@ import sys
 from typing import Any
 
 from .budget import DEFAULT_BACKSTOP, DEFAULT_RLIMIT
+
+#: Default simulations of ``baliza verify``'s closed-loop search (the same as
+#: ``verify.checks.SEARCH_BUDGET``; not imported from there to keep start-up light).
+SEARCH_BUDGET = 25
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -46,11 +52,19 @@ def add_parser(sub: Any) -> None:
                        "partial operations, reachability, invariants)")
     p.add_argument("rules", metavar="RULES", help="rule file path or bundled table name")
     _common(p)
-    p.set_defaults(func=cmd_check, geometry=False)
+    p.set_defaults(func=cmd_check, geometry=False, search_budget=0, search_seed=0)
     p = sub.add_parser("verify", help="every check + geometry (Eq. 1/5) + closed-loop search")
     p.add_argument("rules", metavar="RULES", nargs="?", default="paper",
                    help="rule file path or bundled table name (default: paper)")
     _common(p)
+    p.add_argument("--search-budget", type=int, default=SEARCH_BUDGET, metavar="N",
+                   help="simulations of the closed-loop counterexample search (hypothesis "
+                   "method, space 'paper', every property; as many again shrinking a "
+                   f"counterexample; default {SEARCH_BUDGET}; 0 = no search). Deterministic. "
+                   "A counterexample fails the run; none found is reported as info, "
+                   "never as proved")
+    p.add_argument("--search-seed", type=int, default=0, metavar="SEED",
+                   help="seed of that search (default 0)")
     p.set_defaults(func=cmd_check, geometry=True)
 
 
@@ -70,6 +84,8 @@ def cmd_check(args: argparse.Namespace) -> int:
         raise UsageError("--rlimit must be >= 0")
     if args.induction < 1:
         raise UsageError("--induction must be at least 1")
+    if args.search_budget < 0:
+        raise UsageError("--search-budget must be >= 0")
     table = load(args.rules)
     if args.odometer and args.odometer not in {i.name for i in table.inputs}:
         raise UsageError(f"--odometer: no input named '{args.odometer}'")
@@ -77,7 +93,10 @@ def cmd_check(args: argparse.Namespace) -> int:
                    rlimit=args.rlimit,
                    missing=not args.no_missing, max_step=args.max_step,
                    odometer=args.odometer)
-    report = run_checks(table, opts, geometry=args.geometry, closed_loop=args.geometry)
+    report = run_checks(table, opts, geometry=args.geometry,
+                        closed_loop=args.geometry and args.search_budget > 0,
+                        rules=args.rules, search_budget=args.search_budget,
+                        search_seed=args.search_seed)
     kw: dict[str, Any] = {}
     if args.format == "text":
         enc = getattr(sys.stdout, "encoding", None) or "ascii"

@@ -35,7 +35,7 @@ KIND_TITLES = {
     "partial": "Partial operations on reachable ticks",
     "output": "Declared output ranges on reachable ticks",
     "geometry": "Geometry (Eq. 1, Eq. 5)",
-    "closedloop": "Closed-loop search",
+    "closed-loop": "Closed-loop search (a search, not a proof)",
 }
 
 _SYMBOLS = {Verdict.PROVED: "✓", Verdict.VIOLATED: "✗", Verdict.UNKNOWN: "?"}
@@ -127,6 +127,13 @@ def to_text(report: Report, *, verbose: bool = False, ascii_only: bool = False) 
                 w = r.witness
                 if w.get("trace"):
                     out.extend("       " + line for line in trace_table(w["trace"], ascii_only))
+                if w.get("values") is not None:
+                    out.append(f"       values: {_kv(w['values'], ascii_only)}")
+                for f in w.get("rules_fired") or ():
+                    out.append(f"       {f['t']:8.2f} s  {f['rule']:<16} {f['from']} "
+                               f"{'->' if ascii_only else '→'} {f['to']}")
+                if w.get("replay"):
+                    out.append(f"       replay: {w['replay']}")
                 if w.get("state") is not None and w.get("inputs") is not None:
                     out.append(f"       at: state {w['state']}; registers "
                                f"{_kv(w.get('registers'), ascii_only)}; inputs "

@@ -55,7 +55,9 @@ are about the reals, witnesses are confirmed in floats.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+import sys
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any
@@ -79,8 +81,30 @@ from rules.model import Table
 #: Relative half-width of the enclosure of a transcendental value at a constant argument.
 ENCLOSURE_REL = 1e-9
 
-PI_LO = z3.RealVal("3.14159265358979323")
-PI_HI = z3.RealVal("3.14159265358979324")
+#: Rational enclosure of pi (strings: z3 values are made in the current context).
+PI_LO = "3.14159265358979323"
+PI_HI = "3.14159265358979324"
+
+
+@contextmanager
+def fresh_context() -> Iterator[z3.Context]:
+    """Make a new z3 context the default one (``ctx=None``) inside the block.
+
+    z3 numbers the terms of a context in creation order and its heuristics break
+    ties by those numbers, so in the shared global context the model found (and
+    whether a query fits its ``rlimit``) would depend on which tables were analysed
+    before in the same process. A fresh context per run makes every verdict a
+    function of the table and the options only. Terms made inside must not be
+    mixed with terms made outside (module-level z3 values of other modules).
+    """
+    core: Any = sys.modules["z3.z3"]
+    saved = core._main_ctx
+    ctx = z3.Context()
+    core._main_ctx = ctx
+    try:
+        yield ctx
+    finally:
+        core._main_ctx = saved
 
 
 def rational(value: float) -> z3.ArithRef:
@@ -161,7 +185,7 @@ class Ctx:
     def pi(self) -> z3.ArithRef:
         if self._pi is None:
             self._pi = z3.Real(f"{self.prefix}pi")
-            self.side.append(z3.And(PI_LO < self._pi, self._pi < PI_HI))
+            self.side.append(z3.And(z3.RealVal(PI_LO) < self._pi, self._pi < z3.RealVal(PI_HI)))
         return self._pi
 
     def const(self, name: str) -> z3.ArithRef:

@@ -40,8 +40,3 @@ def test_check_inconclusive_exit_3(capsys: pytest.CaptureFixture[str]) -> None:
     data = json.loads(capsys.readouterr().out)
     r = next(r for r in data["results"] if r["id"] == "invariant.steer-limit")
     assert r["verdict"] == "unknown" and "within 2 ticks" in r["message"]
-
-
-def test_verify_default_table(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["verify", "--format", "junit"]) in (0, 3)
-    assert "<testsuites" in capsys.readouterr().out

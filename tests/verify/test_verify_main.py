@@ -1,0 +1,94 @@
+"""``baliza verify``: the closed-loop search wired in (``verify.checks.closed_loop_results``).
+
+A counterexample is a ``violated`` error ``closed-loop.<property>`` whose witness
+carries the ``baliza sim`` replay command (and the replay reproduces it); no
+counterexample is an ``unknown`` *info* result -- a search is not a proof -- that
+neither fails the run nor makes it inconclusive.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import shlex
+from typing import Any
+
+import pytest
+
+from rules import load
+from verify.checks import SEARCH_BUDGET, closed_loop_results
+from verify.cli import main
+from verify.report import to_junit, to_text
+from verify.results import Report, Verdict
+
+
+@pytest.fixture(scope="module")
+def verify_paper() -> tuple[int, dict[str, Any]]:
+    """``baliza verify --format json`` (default table: paper): exit code, document; run once."""
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["verify", "--format", "json"])
+    return rc, json.loads(buf.getvalue())
+
+
+def test_verify_paper_fails_on_the_closed_loop_counterexample(
+        verify_paper: tuple[int, dict[str, Any]], capsys: pytest.CaptureFixture[str]) -> None:
+    rc, data = verify_paper
+    assert rc == 1 and data["verdict"] == "violated" and data["exit_code"] == 1
+    cl = [r for r in data["results"] if r["kind"].startswith("closed-loop.")]
+    assert len(cl) == 1
+    r = cl[0]
+    assert r["kind"] == "closed-loop.acceptance" and r["id"] == "closed-loop.acceptance"
+    assert r["verdict"] == "violated" and r["severity"] == "error"
+    assert "aligned" in r["message"] and "replay: baliza sim paper" in r["message"]
+    w = r["witness"]
+    assert w["replay"] == "baliza sim paper --d 39.0 --p 771.0 --seed 0"
+    assert w["values"] == {"d": 39.0, "p": 771.0}
+    assert w["acceptance"]["aligned"] is False and w["outcome"] == "parked"
+    assert [f["rule"] for f in w["rules_fired"]][-1] == "S5.centred"
+    # location: the violated acceptance criterion of the table
+    table = load("paper")
+    aligned = next(c for c in table.acceptance if c.id == "aligned")
+    assert r["location"]["line"] == aligned.loc.line
+    assert r["details"]["budget"] == SEARCH_BUDGET and r["details"]["seed"] == 0
+    assert r["details"]["simulations"] <= 2 * SEARCH_BUDGET
+    # the replay command reproduces the run exactly (same final pose)
+    argv = shlex.split(w["replay"])
+    assert argv[0] == "baliza"
+    capsys.readouterr()
+    assert main([*argv[1:], "--json"]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    assert sim["final_pose"] == w["final_pose"]
+    assert sim["acceptance"]["criteria"]["aligned"] is False
+
+
+def test_corrected_table_not_failed_by_the_search() -> None:
+    table = load("corrected")
+    results = closed_loop_results(table, "corrected")
+    assert len(results) == 1
+    r = results[0]
+    assert r.kind == "closed-loop.search"
+    assert r.verdict is Verdict.UNKNOWN and r.severity == "info"
+    assert f"searched {SEARCH_BUDGET} simulations of space paper" in r.message
+    assert "no counterexample (a search is not a proof)" in r.message
+    report = Report(table.id, table.file, results)
+    # an info result neither fails the run nor makes it inconclusive
+    assert report.verdict is Verdict.PROVED and report.exit_code == 0
+    junit = to_junit(report)
+    assert "<skipped" in junit and "<failure" not in junit and "<error" not in junit
+    assert "not a proof" in to_text(report)
+
+
+def test_search_is_deterministic_and_can_be_disabled() -> None:
+    table = load("paper")
+    assert closed_loop_results(table, "paper", budget=0) == []
+    a = closed_loop_results(table, "paper", budget=2, seed=0)
+    b = closed_loop_results(table, "paper", budget=2, seed=0)
+    assert [(r.id, r.verdict, r.message, r.witness) for r in a] == \
+        [(r.id, r.verdict, r.message, r.witness) for r in b]
+
+
+def test_search_options_validated(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["verify", "paper", "--search-budget", "-1"]) == 2
+    assert "--search-budget" in capsys.readouterr().err
