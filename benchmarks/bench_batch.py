@@ -26,7 +26,9 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -35,9 +37,11 @@ sys.path.insert(0, str(ROOT))
 
 from rules import load  # noqa: E402
 from sim.batch import BatchWorld  # noqa: E402
-from sim.vehicle import step_arc_np  # noqa: E402
+from sim.vehicle import VehicleParams, step_arc_np  # noqa: E402
 from verify.closedloop import Scenario, build_world, simulate, vehicle_of  # noqa: E402
 from verify.sweep import SweepSpec, default_ranges, linspace, simulate_batch, sweep  # noqa: E402
+
+T = TypeVar("T")
 
 
 def scenarios(table_name: str, n: int, seed: int) -> list[Scenario]:
@@ -49,13 +53,13 @@ def scenarios(table_name: str, n: int, seed: int) -> list[Scenario]:
             zip(rng.uniform(d_lo, d_hi, n), rng.uniform(p_lo, p_hi, n), strict=True)]
 
 
-def timed(fn):  # type: ignore[no-untyped-def]
+def timed(fn: Callable[[], T]) -> tuple[T, float, float]:
     w0, c0 = time.perf_counter(), time.process_time()
     out = fn()
     return out, time.perf_counter() - w0, time.process_time() - c0
 
 
-def bare_loop(bw: BatchWorld, vehicle, steps: int, dt: float) -> int:  # type: ignore[no-untyped-def]
+def bare_loop(bw: BatchWorld, vehicle: VehicleParams, steps: int, dt: float) -> int:
     """Kinematics + exact SAT collision test of every lane against its obstacles, every step.
 
     The commands follow a fixed S-shaped profile so the test does real work;
