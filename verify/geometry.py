@@ -463,6 +463,16 @@ def _sym(sp: _Spec, prefix: str) -> _Sym:
     d, p = z3.Real(f"{prefix}.d"), z3.Real(f"{prefix}.p")
     domain = [d >= rational(sp.d_lo), d <= rational(sp.d_hi),
               p >= rational(sp.p_lo), p <= rational(sp.p_hi)]
+    # One variable per register within its declared range. They occur in no other
+    # constraint (the registers at I are computed below), so they change no verdict; they
+    # are kept because nlsat's variable order, and with it the time a certificate takes
+    # (0.01 s vs 14 s for the paper's rear car on arc 1), depends on them.
+    for r in t.registers:
+        v = tr.fresh(f"reg.{r.name}")
+        if r.lo is not None:
+            tr.add(v >= rational(r.lo))
+        if r.hi is not None:
+            tr.add(v <= rational(r.hi))
     env: dict[str, Any] = {r.name: rational(r.init) for r in t.registers}
     env[sp.gap] = p
     w = rational(sp.W / 2)
@@ -472,12 +482,17 @@ def _sym(sp: _Spec, prefix: str) -> _Sym:
             env[i.name] = ideal[i.name]
     for k, tn in enumerate(sp.path):
         env["odometer"] = z3.simplify(_odometer_on_path(sp, k, p))
+        last = k == len(sp.path) - 1
         for a in tn.assignments:
+            if a.register == sp.gap:
+                env[sp.gap] = p  # the measured gap is the true gap (set right after)
+                continue
             val = tr.num(a.expr, env)
-            env[a.register] = (val if isinstance(val, Ang)
-                               else tr.define(f"{tn.id}.{a.register}", val))
-        if any(a.register == sp.gap for a in tn.assignments):
-            env[sp.gap] = p  # the measured gap is the true gap
+            if not isinstance(val, Ang):
+                if not z3.is_rational_value(z3.simplify(val)):
+                    val = tr.define(f"latch.{a.register}" if last else f"{tn.id}.{a.register}",
+                                    val)
+            env[a.register] = val
     odo_I = z3.simplify(_odometer_on_path(sp, len(sp.path), p))  # noqa: N806
     # inputs are not readable after the latch unless the caller binds them again
     after = {k: v for k, v in env.items() if k not in {i.name for i in t.inputs}}

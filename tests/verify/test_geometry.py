@@ -240,3 +240,82 @@ def test_shapely_polygon_helpers() -> None:
     lay = plane.Layout(W, L, B, 65.0, 800.0, 50.0, -B)
     assert lay.polygon("front-car").equals(shapely.box(-B, -455, L - B, -195))
     assert lay.polygon("rear-car").bounds == (-B - 800 - L, -455.0, -B - 800, -195.0)
+
+
+# ----------------------------------------------------------------------------- corrected table
+
+CORRECTED_TEXT = (Path(__file__).resolve().parents[2] / "rules" / "tables"
+                  / "corrected.yaml").read_text()
+R_MIN = 335 / math.tan(math.radians(30))
+S_MARGIN = 0.1 * L
+
+
+def _corrected_variant(tmp_path: Path, name: str, old: str, new: str) -> Table:
+    assert CORRECTED_TEXT.count(old) == 1, old
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(CORRECTED_TEXT.replace(old, new, 1))
+    return load(path)
+
+
+@cache
+def _corrected_results() -> dict[str, Result]:
+    return {r.id: r for r in geometry_results(load("corrected"), replay=False, config=FAST,
+                                               rlimit=TEST_RLIMIT)}
+
+
+def test_corrected_obligations_proved() -> None:
+    res = _corrected_results()
+    for rid in ("geometry.tangent", "geometry.switch", "geometry.steer-limit",
+                "geometry.steer-limit.converse", "geometry.clear.rear-car.at-F",
+                *(f"geometry.clear.{o}.arc{a}" for a in plane.ARCS for o in plane.OBSTACLES)):
+        assert res[rid].verdict is Verdict.PROVED, (rid, res[rid].message)
+    assert "odometer" in res["geometry.switch"].message
+    assert res["geometry.tangent"].details["path"] == ["S1.gap-start", "S1.gap-found", "S2.stop"]
+    sample = res["geometry.clear.rear-car.at-F"].details["samples"][0]
+    assert sample["gap_mm"] == pytest.approx(S_MARGIN)  # F' leaves s behind the car
+
+
+def test_corrected_registers_at_i() -> None:
+    m = maneuver_at(load("corrected"), 65.0, 850.0)
+    h, q = W + 65.0, 850.0 - S_MARGIN
+    assert m["q"] == pytest.approx(q)
+    assert m["R"] == pytest.approx((h * h + q * q) / (4 * h))  # d = mean of d1 and SR1 - W/2
+    assert math.sin(math.radians(m["gamma_deg"])) == pytest.approx(q / (2 * m["R"]))
+    assert m["switch_deg"] == pytest.approx(m["gamma_deg"], abs=1e-6)  # odometer exit at M
+
+
+def _p_star(h: np.ndarray, shift: float = 0.0) -> np.ndarray:
+    hh = h + shift
+    return S_MARGIN + np.sqrt(hh * (4 * R_MIN - hh))
+
+
+def test_corrected_boundary_closed_form() -> None:
+    ds = np.array([39.0, 65.0, 104.0])
+    bd = feasibility_boundary(load("corrected"), ds)
+    # R = (h^2 + q^2) / 4h >= R_min with q = p - s  <=>  p >= s + sqrt(h (4 R_min - h))
+    np.testing.assert_allclose(bd.p_star, _p_star(W + ds), atol=1e-4)
+    assert bd.p_star[0] == pytest.approx(825.5, abs=0.1)
+    assert bd.p_star[-1] == pytest.approx(892.0, abs=0.1)
+    assert bd.binding == ["start guard"] * 3
+
+
+def test_corrected_d1_path_assignment_shifts_boundary(tmp_path: Path) -> None:
+    t = _corrected_variant(tmp_path, "d1", "d1: SF1 - W / 2}", "d1: SF1 - W / 2 + 20}")
+    ds = np.array([39.0, 104.0])
+    bd = feasibility_boundary(t, ds)
+    # d latched as (d1 + SR1 - W/2) / 2 = d + 10: Eq. 5 sees h + 10
+    np.testing.assert_allclose(bd.p_guard, _p_star(W + ds, 10.0), atol=1e-4)
+    assert maneuver_at(t, 65.0, 850.0)["R"] == pytest.approx(
+        ((W + 75) ** 2 + (850 - S_MARGIN) ** 2) / (4 * (W + 75)))
+
+
+def test_corrected_without_length_refuted(tmp_path: Path) -> None:
+    t = _corrected_variant(tmp_path, "nolen", "  length: q ", "  # length: q ")
+    res = _by_id(geometry_results(t, replay=False, config=FAST, rlimit=TEST_RLIMIT))
+    r = res["geometry.tangent"]
+    assert r.verdict is Verdict.VIOLATED and r.witness is not None, r.message
+    assert "not tangent" in r.message and "planned length q" in r.message
+    w = r.witness
+    h = W + w["d"]
+    assert w["q"] == pytest.approx(w["p"])  # the S is taken to end at F = (-p, -h)
+    assert w["R"] == pytest.approx((h * h + (w["p"] - S_MARGIN) ** 2) / (4 * h))
