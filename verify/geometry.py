@@ -3,16 +3,18 @@
 Everything is read from the rule table (one source of truth), through its
 ``maneuver`` roles:
 
-* the **latch**: the assignments of the transition(s) entering the start
-  transition's source state (``S2.stop``: ``d := SR1 - W/2``, ``R := Eq. 5``), run
-  in order, each seeing the ones before, on the ideal readings at ``I``
-  (``SR1 = SF1 = W/2 + d``, ``heading = 0``, ``odometer = 0``); the gap register
-  holds the true ``p`` (step 1's odometry assumed exact);
+* the **registers at I**: the assignments of the transitions on the nominal (shortest)
+  path from the initial state to the start transition's source (``S1.gap-start``,
+  ``S1.gap-found``, ``S2.stop``), run in order on the ideal readings
+  (``SR1 = SF1 = W/2 + d``, ``heading = 0``, odometer 0 / p / p + L before / at /
+  after the transition assigning the gap register, which is then set to the true ``p``);
+* the **planned length** ``maneuver.length`` (default the gap): ``F = (-q, -(W + d))``;
 * the **start guard** (``S3.go``: ``R >= R_min``), together with the negations
   of the guards of the same state that come before it (priority);
 * the **arcs' steering** (``ARC1``: ``-atan(l/R)``, ``ARC2``: ``atan(l/R)``); the
   radius of an arc is ``l / tan|steer|`` (bicycle model, Eq. 3);
-* the **arc-1 exit guard** (``S3.at-M``: ``heading - phi0 >= asin(p / (2R))``).
+* the **arc-1 exit guard** (``S3.at-M``: ``heading - phi0 >= asin(p / (2R))``, or on the
+  odometer, which decreases by ``r1 * heading`` along the ideal arc 1).
 
 Obligations (each a :class:`verify.results.Result`, quantified over the domain
 ``d in [0.15 W, 0.40 W]``, ``p in [p_min, 2 L]`` that the start guard admits):
