@@ -114,7 +114,7 @@ def _run(args: argparse.Namespace, controller: Any, table: Any) -> int:
     if sc is not None and table is not None:
         data["replay"] = sc.replay_command(args.rules)
     if args.plot or args.sensors_plot:
-        from sim import plot  # type: ignore[attr-defined]
+        from sim import plot
 
         if args.plot:
             plot.plot_trajectory(outcome, world, args.plot)
