@@ -833,13 +833,18 @@ class Analysis:
 
     def houdini(self, candidates: list[Prop]) -> list[Prop]:
         """The largest subset of ``candidates`` that is 1-inductive and holds after tick 1."""
-        # base case: after the first tick
-        u = self.unroll_to(1)
-        terms = {p.id: p.build(self.enc, u.configs[1], u.ticks[0], u.steps[0].outputs)
+        # base case: after the first tick, in a solver of its own holding one tick
+        # only (the BMC solver holds the whole unrolling of the reachability search,
+        # every model of which must extend to all its ticks: far slower, same answer)
+        benc = Encoder(self.table, self.options, prefix="b.")
+        bs = new_solver(self.options)
+        u = Unrolling(benc, bs)
+        u.extend()
+        terms = {p.id: p.build(benc, u.configs[1], u.ticks[0], u.steps[0].outputs)
                  for p in candidates}
-        self.solver.add(*self.enc.ctx.side[u._side:])
-        u._side = len(self.enc.ctx.side)
-        alive = self._filter(self.solver, u.until(1), candidates, terms)
+        bs.add(*benc.ctx.side[u._side:])
+        u._side = len(benc.ctx.side)
+        alive = self._filter(bs, u.until(1), candidates, terms)
         s, cs, xs, outs, enc = self._induction_frame(1, "h")
         hyp = {p.id: z3.Bool(f"hyp.{p.id}") for p in alive}
         goal = {}
