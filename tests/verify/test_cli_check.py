@@ -12,16 +12,21 @@ from verify.cli import main
 DEFECTS = Path(__file__).parent.parent / "data" / "defects"
 
 
-def test_check_paper_json(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["check", "paper", "--format", "json"]) == 0
+#: = conftest.TEST_RLIMIT: with it (and the default options) ``shared_checks`` reuses
+#: the session's analyses (the default budget is covered by test_determinism.py)
+RLIMIT = ("--rlimit", "3000000")
+
+
+def test_check_paper_json(capsys: pytest.CaptureFixture[str], shared_checks: None) -> None:
+    assert main(["check", "paper", "--format", "json", *RLIMIT]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["verdict"] == "proved"
 
 
-def test_check_defect_exit_1(tmp_path: Path) -> None:
+def test_check_defect_exit_1(tmp_path: Path, shared_checks: None) -> None:
     out = tmp_path / "r.sarif"
     assert main(["check", str(DEFECTS / "steer_beyond.yaml"), "--format", "sarif",
-                 "--output", str(out)]) == 1
+                 *RLIMIT, "--output", str(out)]) == 1
     assert json.loads(out.read_text())["version"] == "2.1.0"
 
 
@@ -35,7 +40,8 @@ def test_check_invalid_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]
 
 def test_check_inconclusive_exit_3(capsys: pytest.CaptureFixture[str]) -> None:
     # the violation needs 5 ticks; with 2 the induction fails and BMC finds nothing
-    rc = main(["check", str(DEFECTS / "steer_beyond.yaml"), "--depth", "2", "--format", "json"])
+    rc = main(["check", str(DEFECTS / "steer_beyond.yaml"), "--depth", "2", "--induction", "2",
+               "--format", "json", *RLIMIT])
     assert rc == 3
     data = json.loads(capsys.readouterr().out)
     r = next(r for r in data["results"] if r["id"] == "invariant.steer-limit")

@@ -12,12 +12,15 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
+import pytest
 import z3
 
 from rules import load
 from verify.bmc import Options, new_solver, timed_check
 from verify.checks import run_checks
+from verify.cli import main
 from verify.results import Report, Verdict
 
 
@@ -26,32 +29,38 @@ def _verdicts(report: Report) -> dict[str, Verdict]:
 
 
 def test_same_verdicts_whatever_the_wall_timeout(paper_report: Report) -> None:
+    # paper_report: a smaller rlimit and a 60 s backstop, computed earlier in the session
     table = load("paper")
-    a = run_checks(table, Options(timeout=60.0))
     b = run_checks(table, Options(timeout=7.0))
-    assert _verdicts(a) == _verdicts(b) == _verdicts(paper_report)
-    assert all(r.verdict is not Verdict.UNKNOWN for r in a.results)
+    assert _verdicts(b) == _verdicts(paper_report)
+    assert all(r.verdict is not Verdict.UNKNOWN for r in b.results)
 
 
-def _cli(*args: str) -> dict[str, object]:
-    root = Path(__file__).resolve().parents[2]
-    proc = subprocess.run([sys.executable, "-m", "verify", "check", "paper", "--format",
-                           "json", "--depth", "4", "--rlimit", "20000", *args],
-                          cwd=root, capture_output=True, text=True, check=False)
-    assert proc.returncode == 3, proc.stderr
-    data = json.loads(proc.stdout)
+STARVED = ("--depth", "4", "--rlimit", "20000")
+
+
+def _ids(data: dict[str, Any]) -> dict[str, object]:
     return {r["id"]: (r["verdict"], r["message"]) for r in data["results"]}
 
 
-def test_starved_budget_gives_the_same_unknowns() -> None:
-    """With a tiny budget many queries give up -- in a fresh process always the same
-    ones, for the resource limit (never the clock), and the reason says so.
+def test_starved_budget_gives_the_same_unknowns(capsys: pytest.CaptureFixture[str]) -> None:
+    """With a tiny budget many queries give up -- always the same ones, for the
+    resource limit (never the clock), and the reason says so.
 
-    (In one process, z3's term table keeps the history of earlier runs, which can
-    move a query that sits right at the limit; the default budget leaves a > 10x
-    margin over every answered query for that reason.)"""
-    a = _cli("--timeout", "60")
-    b = _cli("--timeout", "9")
+    One run in a fresh process, one in this process after whatever the session ran
+    before: every ``run_checks`` builds its terms in a fresh z3 context
+    (``verify.z3terms.fresh_context``), so z3's term numbering -- which its
+    heuristics break ties by -- does not carry the history of earlier runs, and a
+    query right at the limit ends the same way in both."""
+    root = Path(__file__).resolve().parents[2]
+    proc = subprocess.run([sys.executable, "-m", "verify", "check", "paper", "--format",
+                           "json", *STARVED, "--timeout", "60"],
+                          cwd=root, capture_output=True, text=True, check=False)
+    assert proc.returncode == 3, proc.stderr
+    a = _ids(json.loads(proc.stdout))
+    capsys.readouterr()
+    assert main(["check", "paper", "--format", "json", *STARVED, "--timeout", "9"]) == 3
+    b = _ids(json.loads(capsys.readouterr().out))
     assert a == b
     unknown = [m for v, m in a.values() if v == "unknown"]
     assert unknown
