@@ -1,11 +1,13 @@
 """Wall time of ``baliza check paper`` as a subprocess (start-up included).
 
-Usage: ``python benchmarks/bench_check.py [RUNS] [TABLE]``; prints every run and
-the median. Target: < 2 s on a 2-core machine.
+Usage: ``python benchmarks/bench_check.py [RUNS] [TABLE]``; prints every run (wall
+and the child's CPU time, which a loaded machine disturbs less) and the medians.
+Target: < 2 s on a 2-core machine.
 """
 
 from __future__ import annotations
 
+import resource
 import statistics
 import subprocess
 import sys
@@ -18,17 +20,22 @@ def main() -> int:
     table = sys.argv[2] if len(sys.argv) > 2 else "paper"
     cmd = [sys.executable, "-m", "verify", "check", table, "--format", "json"]
     root = Path(__file__).resolve().parent.parent
-    times = []
+    times, cpus = [], []
     for i in range(runs):
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True, check=False)
         dt = time.perf_counter() - t0
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
         if proc.returncode not in (0, 1, 3):
             print(proc.stderr, file=sys.stderr)
             return proc.returncode
         times.append(dt)
-        print(f"run {i + 1}: {dt:.3f} s (exit {proc.returncode})")
-    print(f"median of {runs}: {statistics.median(times):.3f} s  (baliza check {table})")
+        cpus.append(cpu)
+        print(f"run {i + 1}: {dt:.3f} s wall, {cpu:.3f} s CPU (exit {proc.returncode})")
+    print(f"median of {runs}: {statistics.median(times):.3f} s wall, "
+          f"{statistics.median(cpus):.3f} s CPU  (baliza check {table})")
     return 0
 
 
