@@ -130,21 +130,18 @@ def closed_loop_results(table: Table, rules: str | None = None, *,
         details=details)]
 
 
-def run_checks(table: Table, options: Options | None = None, *, geometry: bool = False,
-               closed_loop: bool = False, rules: str | None = None,
-               search_budget: int = SEARCH_BUDGET, search_seed: int = 0) -> Report:
-    """Every check of ``table``; ``geometry``/``closed_loop`` add those families
-    (``rules``, ``search_budget``, ``search_seed``: see :func:`closed_loop_results`)."""
+def check_results(table: Table, options: Options | None = None) -> list[Result]:
+    """The results of ``baliza check``: structure, then the z3 analysis (reachability,
+    invariants, guards, vacuity, partial operations, output ranges) in a fresh z3
+    context, so that the verdicts do not depend on what ran before in the process."""
     from .guards import guard_results, vacuity_results
     from .outputs import output_range_results
     from .partial import partial_results
     from .structural import structural_results
     from .z3terms import fresh_context
 
-    t0 = time.perf_counter()
     opts = options or Options()
     results: list[Result] = list(structural_results(table))
-    # a fresh z3 context: the verdicts do not depend on what ran before in the process
     with fresh_context():
         an = Analysis(table, opts)
         an.run()
@@ -154,6 +151,18 @@ def run_checks(table: Table, options: Options | None = None, *, geometry: bool =
         results += partial_results(table, an)
         results += output_range_results(table, an)
         del an
+    return results
+
+
+def run_checks(table: Table, options: Options | None = None, *, geometry: bool = False,
+               closed_loop: bool = False, rules: str | None = None,
+               search_budget: int = SEARCH_BUDGET, search_seed: int = 0) -> Report:
+    """Every check of ``table`` (:func:`check_results`); ``geometry``/``closed_loop``
+    add those families (``rules``, ``search_budget``, ``search_seed``: see
+    :func:`closed_loop_results`)."""
+    t0 = time.perf_counter()
+    opts = options or Options()
+    results = check_results(table, opts)
     if geometry:
         results += geometry_hook(table, options=opts)
     if closed_loop:

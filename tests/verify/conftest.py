@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from functools import cache
 from pathlib import Path
@@ -11,9 +12,10 @@ import pytest
 
 from rules import load, load_text
 from rules.model import Table
+from verify import checks
 from verify.bmc import Options
 from verify.checks import run_checks
-from verify.results import Report
+from verify.results import Report, Result
 
 #: Per-query budget of the tests (z3 resource units): deterministic like the
 #: default (``verify.budget.DEFAULT_RLIMIT``) but smaller, so that the queries that
@@ -22,29 +24,34 @@ from verify.results import Report
 TEST_RLIMIT = 3_000_000
 
 
-_RUNS: dict[tuple[Any, ...], Report] = {}
+_RUNS: dict[tuple[Any, ...], list[Result]] = {}
+_check_results = checks.check_results
 
 
-def memo_run_checks(table: Table, options: Options | None = None, *, geometry: bool = False,
-                    closed_loop: bool = False, **kw: Any) -> Report:
-    """:func:`verify.checks.run_checks`, memoised for the session by the table's file
-    and its text, the options and the flags: verdicts are a deterministic function
-    of exactly these (``rlimit`` budgets, a fresh z3 context per run). Runs with the
-    geometry or the closed-loop search, and tables without a readable file, are not
-    memoised."""
+def memo_check_results(table: Table, options: Options | None = None) -> list[Result]:
+    """:func:`verify.checks.check_results`, memoised for the session by the table's
+    file and its text and the options: its verdicts are a deterministic function of
+    exactly these (``rlimit`` budgets, a fresh z3 context per run). Tables without a
+    readable file are not memoised."""
     path = Path(table.file)
-    if geometry or closed_loop or not path.is_file():
-        return run_checks(table, options, geometry=geometry, closed_loop=closed_loop, **kw)
+    if not path.is_file():
+        return _check_results(table, options)
     key = (str(path.resolve()), path.read_text(encoding="utf-8"), options or Options())
     if key not in _RUNS:
-        _RUNS[key] = run_checks(table, options)
-    return _RUNS[key]
+        _RUNS[key] = _check_results(table, options)
+    return list(_RUNS[key])
+
+
+def _run(table: Table) -> Report:
+    t0 = time.perf_counter()
+    return Report(table.id, table.file, memo_check_results(table, Options(rlimit=TEST_RLIMIT)),
+                  time.perf_counter() - t0)
 
 
 @cache
 def _report_of(source: str) -> Report:
     """The check report of a table path or bundled name (cached)."""
-    return memo_run_checks(load(source), Options(rlimit=TEST_RLIMIT))
+    return _run(load(source))
 
 
 @cache
@@ -52,11 +59,18 @@ def _report_of_text(text: str) -> Report:
     return run_checks(load_text(text, "<variant>"), Options(rlimit=TEST_RLIMIT))
 
 
+@pytest.fixture(scope="session")
+def memo_checks() -> Callable[[Table, Options | None], list[Result]]:
+    """The memoised :func:`verify.checks.check_results` (for module-scoped fixtures)."""
+    return memo_check_results
+
+
 @pytest.fixture
 def shared_checks(monkeypatch: pytest.MonkeyPatch) -> None:
-    """CLI tests: ``baliza check`` reuses the session's analyses of the same table with
-    the same options (``--rlimit 3000000`` = :data:`TEST_RLIMIT` and the defaults)."""
-    monkeypatch.setattr("verify.checks.run_checks", memo_run_checks)
+    """CLI tests: ``baliza check``/``verify`` reuse the session's analyses of the same
+    table with the same options (``--rlimit 3000000`` = :data:`TEST_RLIMIT` and the
+    defaults); geometry and the closed-loop search still run."""
+    monkeypatch.setattr(checks, "check_results", memo_check_results)
 
 
 @pytest.fixture(scope="session")

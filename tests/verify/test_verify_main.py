@@ -12,11 +12,13 @@ import contextlib
 import io
 import json
 import shlex
+from collections.abc import Callable
 from typing import Any
 
 import pytest
 
 from rules import load
+from verify import checks
 from verify.checks import SEARCH_BUDGET, closed_loop_results
 from verify.cli import main
 from verify.report import to_junit, to_text
@@ -24,11 +26,13 @@ from verify.results import Report, Verdict
 
 
 @pytest.fixture(scope="module")
-def verify_paper() -> tuple[int, dict[str, Any]]:
-    """``baliza verify --format json`` (default table: paper): exit code, document; run once."""
+def verify_paper(memo_checks: Callable[..., Any]) -> tuple[int, dict[str, Any]]:
+    """``baliza verify --format json`` (default table: paper): exit code, document; run
+    once (the z3 checks shared with the session's analysis of paper, see conftest)."""
     buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        rc = main(["verify", "--format", "json"])
+    with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(buf):
+        mp.setattr(checks, "check_results", memo_checks)
+        rc = main(["verify", "--format", "json", "--rlimit", "3000000"])
     return rc, json.loads(buf.getvalue())
 
 
