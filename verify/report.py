@@ -107,7 +107,7 @@ def _group(kind: str) -> str:
 def to_text(report: Report, *, verbose: bool = False, ascii_only: bool = False) -> str:
     """The report for a terminal (see the module docstring)."""
     sym = _ASCII if ascii_only else _SYMBOLS
-    out = [f"baliza check: table {report.table} ({report.file})", ""]
+    out = [f"baliza: table {report.table} ({report.file})", ""]
     groups: dict[str, list[Result]] = {}
     for r in report.results:
         groups.setdefault(_group(r.kind), []).append(r)
