@@ -104,7 +104,9 @@ class TableController:
         self._input_names = tuple(i.name for i in t.inputs)
         self._domains = {i.name: (i.lo, i.hi) for i in t.inputs}
         self._outputs = {
-            s.name: tuple((o, compile_scalar(s.outputs[o])) for o in OUTPUTS) for s in t.states
+            s.name: tuple((o, compile_scalar(s.outputs[o]), frozenset(s.outputs[o].names()))
+                          for o in OUTPUTS)
+            for s in t.states
         }
         self._finals = frozenset(s.name for s in t.states if s.final)
         self._model = _MachineModel()
@@ -226,8 +228,8 @@ class TableController:
         self._trigger()
         state = self._model.state
         out: dict[str, float] = {}
-        for name, fn in self._outputs[state]:
-            if not set(self.table.state(state).outputs[name].names()).isdisjoint(missing):
+        for name, fn, reads in self._outputs[state]:
+            if missing and not reads.isdisjoint(missing):
                 raise ControllerError(f"{name} reads an input without a reading", state,
                                       f"state {state} {name}")
             try:
