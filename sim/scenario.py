@@ -38,6 +38,7 @@ from typing import Any, NoReturn
 
 import shapely
 from ruamel.yaml import YAML
+from ruamel.yaml import events as yaml_events
 from ruamel.yaml.error import MarkedYAMLError, YAMLError
 
 from .errors import ScenarioError
@@ -166,12 +167,28 @@ def load_scenario(path: str | Path) -> World:
     return scenario_from_text(text, file=str(p))
 
 
+def _refuse_tags_and_aliases(text: str, file: str) -> None:
+    """Scenario files are plain data: no tags, anchors or aliases (alias bombs)."""
+    for event in YAML(typ="safe", pure=True).parse(text):
+        anchor = getattr(event, "anchor", None)
+        tag = getattr(event, "tag", None)
+        what = None
+        if isinstance(event, yaml_events.AliasEvent) or anchor is not None:
+            what = f"anchors and aliases are not allowed ('{anchor}')"
+        elif tag is not None and tag != "!":
+            what = f"tag '{tag.replace('tag:yaml.org,2002:', '!!')}' is not allowed"
+        if what is not None:
+            mark = event.start_mark
+            raise ScenarioError(what, file=file, line=mark.line + 1, col=mark.column + 1)
+
+
 def scenario_from_text(text: str, *, file: str = "<scenario>") -> World:
     """Build a :class:`World` from scenario text (see :func:`load_scenario`)."""
     ctx = _Ctx(file)
-    yaml = YAML(typ="rt")
+    reader = YAML(typ="rt")
     try:
-        doc = yaml.load(text)
+        _refuse_tags_and_aliases(text, file)
+        doc = reader.load(text)
     except MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         raise ScenarioError(

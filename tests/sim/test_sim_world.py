@@ -129,3 +129,18 @@ def test_vehicle_from_scenario_is_used_for_paper() -> None:
     w = scenario_from_text("vehicle: {W: 200, L: 400}\npaper: {d: 50, p: 800}\n")
     assert w.vehicle == VehicleParams(W=200, L=400)
     assert w.obstacle("front_car").polygon.bounds == pytest.approx((0, -350, 400, -150))
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("paper: {d: 65, p: 900}\nx_end: !!python/object/apply:os.system ['true']\n", "tag"),
+        ("paper: &p {d: 65, p: 900}\nplace: *p\n", "anchors and aliases"),
+    ],
+)
+def test_scenario_refuses_tags_and_aliases(text: str, message: str) -> None:
+    from sim.errors import ScenarioError
+    from sim.scenario import scenario_from_text
+
+    with pytest.raises(ScenarioError, match=message):
+        scenario_from_text(text, file="s.yaml")
