@@ -92,3 +92,9 @@ def test_manual_bad_command_file_exits_2(tmp_path: Path,
     cmds.write_text("t,speed,steer\n0,abc,0\n")
     assert main(["manual", str(cmds), "--d", "65", "--p", "900"]) == 2
     assert "drive.csv" in capsys.readouterr().err
+
+
+def test_drive_needs_a_terminal(capsys: pytest.CaptureFixture[str]) -> None:
+    # pytest captures stdin/stdout, so there is no terminal: a clear usage error
+    assert main(["drive", "--d", "65", "--p", "900"]) == 2
+    assert "needs a terminal" in capsys.readouterr().err

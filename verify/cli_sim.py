@@ -34,6 +34,17 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_manual)
 
+    p = sub.add_parser(
+        "drive",
+        help="drive the simulated car from the keyboard (interactive manual mode)",
+        description="The paper's manual mode, live in the terminal: arrows or w/a/s/d change "
+        "speed and steering, space stops, p declares the car parked, q quits. The outcome is "
+        "printed at the end like 'baliza sim'.",
+    )
+    _world_args(p)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_drive)
+
 
 def _world_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--d", type=float, default=None, help="lateral distance to the parked row [mm]")
@@ -144,6 +155,27 @@ def cmd_manual(args: argparse.Namespace) -> int:
         print(f"{args.commands}: error: {exc}", file=sys.stderr)
         return EXIT_INVALID
     return _run(args, ScriptedController(rows), None)
+
+
+def cmd_drive(args: argparse.Namespace) -> int:
+    from sim import ScenarioError
+    from sim.keyboard import drive_interactive
+    from verify.cli import UsageError
+
+    if not (sys.stdin.isatty() and sys.stdout.isatty()):
+        raise UsageError("baliza drive needs a terminal; use 'baliza manual FILE.csv' to replay "
+                         "commands")
+    _check_numbers(args)
+    try:
+        world, _ = _world(args, None)
+    except ScenarioError as exc:
+        print(str(exc), file=sys.stderr)
+        return EXIT_INVALID
+    outcome = drive_interactive(world, dt=args.dt, noise=args.noise, seed=args.seed,
+                                faults=list(args.fault) or None)
+    data = outcome.to_json()
+    print(json.dumps(data, indent=2) if args.json else format_outcome(data, outcome))
+    return EXIT_OK
 
 
 def _fmt(v: Any, unit: str = "") -> str:
