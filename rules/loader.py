@@ -18,10 +18,10 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Protocol, TypeVar
 
 from .errors import (
     ExprError,
@@ -527,17 +527,13 @@ def validate_table(table: Table, root: Node | None = None) -> list[RuleError]:
             "no final state: mark the state that ends the maneuver with 'final: true'",
             states_loc, "states"))
 
-    seen_ids: dict[str, Transition] = {}
+    errors += _duplicate_ids(table.transitions, "transition",
+                             lambda t: f"transitions[{t.index}]({t.id})")
+    errors += _duplicate_ids(table.invariants, "invariant", lambda i: f"invariants({i.id})")
+    errors += _duplicate_ids(table.acceptance, "acceptance", lambda c: f"acceptance({c.id})")
     final_names = {s.name for s in table.states if s.final}
     for t in table.transitions:
         path = f"transitions[{t.index}]({t.id})"
-        first = seen_ids.get(t.id)
-        if first is not None:
-            errors.append(SemanticError(
-                f"duplicate transition id '{t.id}' (first used at line {first.loc.line})",
-                t.loc, path))
-        else:
-            seen_ids[t.id] = t
         for end, label in ((t.source, "from"), (t.target, "to")):
             if end not in names:
                 where = t.loc
@@ -556,13 +552,7 @@ def validate_table(table: Table, root: Node | None = None) -> list[RuleError]:
                     f"register '{a.register}' assigned twice in one transition",
                     a.loc, f"{path}.set.{a.register}"))
             assigned[a.register] = a.loc
-    inv_ids: dict[str, Invariant] = {}
     for inv in table.invariants:
-        if inv.id in inv_ids:
-            errors.append(SemanticError(
-                f"duplicate invariant id '{inv.id}' (first used at line "
-                f"{inv_ids[inv.id].loc.line})", inv.loc, f"invariants({inv.id})"))
-        inv_ids.setdefault(inv.id, inv)
         for sname in inv.states or ():
             if sname not in names:
                 errors.append(SemanticError(
@@ -585,23 +575,30 @@ def validate_table(table: Table, root: Node | None = None) -> list[RuleError]:
                 errors.append(SemanticError(
                     f"unknown register '{reg}'{did_you_mean(reg, regs)}", m.loc,
                     f"maneuver.{role}"))
-    crit_ids: dict[str, Criterion] = {}
-    for c in table.acceptance:
-        if c.id in crit_ids:
-            errors.append(SemanticError(
-                f"duplicate acceptance id '{c.id}' (first used at line "
-                f"{crit_ids[c.id].loc.line})", c.loc, f"acceptance({c.id})"))
-        crit_ids.setdefault(c.id, c)
     return errors
 
 
-def describe(table: Table) -> dict[str, Any]:
-    """A JSON-friendly summary of a table (for ``baliza validate --json``)."""
-    return {
-        "table": table.id,
-        "file": table.file,
-        "states": [s.name for s in table.states],
-        "transitions": [t.id for t in table.transitions],
-        "constants": {c.name: c.value for c in table.constants_decl},
-    }
+class _HasId(Protocol):
+    @property
+    def id(self) -> str: ...
+
+    @property
+    def loc(self) -> Loc: ...
+
+
+_T = TypeVar("_T", bound=_HasId)
+
+
+def _duplicate_ids(items: Sequence[_T], what: str,
+                   path: Callable[[_T], str]) -> list[RuleError]:
+    """One error per repeated id, naming the line of its first use."""
+    first: dict[str, _T] = {}
+    out: list[RuleError] = []
+    for item in items:
+        seen = first.setdefault(item.id, item)
+        if seen is not item:
+            out.append(SemanticError(
+                f"duplicate {what} id '{item.id}' (first used at line {seen.loc.line})",
+                item.loc, path(item)))
+    return out
 
