@@ -98,3 +98,16 @@ def test_drive_needs_a_terminal(capsys: pytest.CaptureFixture[str]) -> None:
     # pytest captures stdin/stdout, so there is no terminal: a clear usage error
     assert main(["drive", "--d", "65", "--p", "900"]) == 2
     assert "needs a terminal" in capsys.readouterr().err
+
+
+def test_manual_mode_honours_start_offsets(tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    cmds = tmp_path / "stand.csv"
+    cmds.write_text("t,speed,steer\n0,0,0\n")
+    argv = ["manual", str(cmds), "--d", "65", "--p", "900", "--t-max", "0.1", "--json"]
+    assert main(argv) == 0
+    plain = json.loads(capsys.readouterr().out)["final_pose"]
+    assert main([*argv, "--world", "start_lateral=40", "--world", "start_heading=0.1"]) == 0
+    moved = json.loads(capsys.readouterr().out)["final_pose"]
+    assert moved["y_mm"] == pytest.approx(plain["y_mm"] + 40.0)
+    assert moved["heading_deg"] == pytest.approx(plain["heading_deg"] + 5.729578, abs=1e-5)

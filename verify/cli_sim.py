@@ -81,7 +81,7 @@ def _check_numbers(args: argparse.Namespace) -> None:
 def _world(args: argparse.Namespace, table: Any) -> Any:
     from sim import load_scenario
     from verify.cli import UsageError
-    from verify.closedloop import Scenario, build_world, parse_world_options
+    from verify.closedloop import Scenario, paper_world, parse_world_options, vehicle_of
 
     try:
         extra = parse_world_options(args.world)
@@ -91,12 +91,8 @@ def _world(args: argparse.Namespace, table: Any) -> Any:
         return load_scenario(args.scenario), None
     sc = Scenario(args.d, args.p, noise=args.noise, seed=args.seed, faults=tuple(args.fault),
                   world=extra, dt=args.dt, t_max=args.t_max)
-    if table is None:
-        from sim import World
-        return World.paper(args.d, args.p, **{k: v for k, v in extra.items()
-                                               if not k.startswith("start_")}), sc
     try:
-        return build_world(table, sc), sc
+        return paper_world(sc, vehicle_of(table) if table is not None else None), sc
     except ValueError as exc:
         raise UsageError(str(exc)) from None
 

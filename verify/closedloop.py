@@ -115,10 +115,18 @@ WORLD_KEYS: Mapping[str, str] = {
 
 def build_world(table: Table, sc: Scenario) -> World:
     """The paper layout of ``sc`` for the table's vehicle."""
+    return paper_world(sc, vehicle_of(table))
+
+
+def paper_world(sc: Scenario, vehicle: VehicleParams | None = None) -> World:
+    """The paper layout of ``sc`` (``--world`` options and start offsets applied).
+
+    ``vehicle`` defaults to the simulator's (Table 2) vehicle.
+    """
     kwargs = dict(sc.world)
     lateral = float(kwargs.pop("start_lateral", 0.0))
     heading = float(kwargs.pop("start_heading", 0.0))
-    world = World.paper(sc.d, sc.p, vehicle=vehicle_of(table), **kwargs)
+    world = World.paper(sc.d, sc.p, vehicle=vehicle, **kwargs)
     if lateral or heading:
         s = world.start
         world = world.with_start(Pose(s.x, s.y + lateral, s.phi + heading))
