@@ -232,8 +232,8 @@ def test_replay_in_simulator(tmp_path: Path) -> None:
     for row in rows:
         if row["geometry"].startswith("refused"):
             assert row["simulated"]["outcome"] == "refused"
-        else:
-            assert row["simulated"]["outcome"] in ("parked", "collision", "timeout")
+        else:  # the geometry says the S clears: the simulator must not hit anything
+            assert row["simulated"]["outcome"] == "parked"
 
 
 def test_shapely_polygon_helpers() -> None:
