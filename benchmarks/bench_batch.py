@@ -33,13 +33,12 @@ from typing import TypeVar
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from rules import load  # noqa: E402
-from sim.batch import BatchWorld  # noqa: E402
-from sim.vehicle import VehicleParams, step_arc_np  # noqa: E402
-from verify.closedloop import Scenario, build_world, simulate, vehicle_of  # noqa: E402
-from verify.sweep import SweepSpec, default_ranges, linspace, simulate_batch, sweep  # noqa: E402
+from baliza.rules import load  # noqa: E402
+from baliza.sim.batch import BatchWorld  # noqa: E402
+from baliza.sim.vehicle import VehicleParams, step_arc_np  # noqa: E402
+from baliza.verify.closedloop.world import Scenario, build_world, simulate, vehicle_of  # noqa: E402
+from baliza.verify.sweep.grid import SweepSpec, default_ranges, linspace, simulate_batch, sweep  # noqa: E402
 
 T = TypeVar("T")
 

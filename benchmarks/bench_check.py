@@ -18,7 +18,7 @@ from pathlib import Path
 def main() -> int:
     runs = int(sys.argv[1]) if len(sys.argv) > 1 else 5
     table = sys.argv[2] if len(sys.argv) > 2 else "paper"
-    cmd = [sys.executable, "-m", "verify", "check", table, "--format", "json"]
+    cmd = [sys.executable, "-m", "baliza", "check", table, "--format", "json"]
     root = Path(__file__).resolve().parent.parent
     times, cpus = [], []
     for i in range(runs):

@@ -20,7 +20,6 @@ from typing import Any
 import z3
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
 
 def _count(s: z3.Solver) -> int:
@@ -58,9 +57,9 @@ def _check(self: z3.Solver, *args: Any) -> z3.CheckSatResult:
 
 
 def main() -> int:
-    from rules import load
-    from verify.bmc import Options
-    from verify.checks import run_checks
+    from baliza.rules import load
+    from baliza.verify.checks import run_checks
+    from baliza.verify.solver.bmc import Options
 
     kw: dict[str, Any] = {}
     if RLIMIT:

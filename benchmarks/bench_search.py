@@ -21,11 +21,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from rules import load  # noqa: E402
-from verify.search import METHODS, search  # noqa: E402
-from verify.search_space import preset_space  # noqa: E402
+from baliza.rules import load  # noqa: E402
+from baliza.verify.closedloop.search import METHODS, search  # noqa: E402
+from baliza.verify.closedloop.space import preset_space  # noqa: E402
 
 #: (defect table, properties attacked, what it breaks)
 CASES: tuple[tuple[str, tuple[str, ...], str], ...] = (

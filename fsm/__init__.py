@@ -1,5 +1,5 @@
 """Engines that run a rule table: the reference ``transitions`` machine (and the batch kernel)."""
 
-from .engine import ControllerError, StepResult, TableController
+from baliza.fsm.engine import ControllerError, StepResult, TableController
 
 __all__ = ["ControllerError", "StepResult", "TableController"]

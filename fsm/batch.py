@@ -38,7 +38,7 @@ error. With the declared input and register ranges this cannot happen.
 Example
 -------
 >>> import numpy as np
->>> from rules import load
+>>> from baliza.rules import load
 >>> k = BatchKernel(load("paper"))
 >>> st = k.init(3)
 >>> r = {n: np.array([100.0, 350.0, np.nan]) for n in ("SF1", "SF2", "SF3", "SR1", "SR2", "SR3")}
@@ -59,9 +59,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rules.evaluate import compile_numpy
-from rules.expr import Binary, BoolLit, BoolOp, Call, Compare, Cond, Expr, Name, Num, Unary
-from rules.model import OUTPUTS, Table
+from baliza.rules.evaluate import compile_numpy
+from baliza.rules.expr import Binary, BoolLit, BoolOp, Call, Compare, Cond, Expr, Name, Num, Unary
+from baliza.rules.model import OUTPUTS, Table
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

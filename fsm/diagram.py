@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rules.model import Table
+from baliza.rules.model import Table
 
 
 def _label(t_id: str, guard: str, index: int) -> str:
@@ -12,7 +12,7 @@ def _label(t_id: str, guard: str, index: int) -> str:
 def to_mermaid(table: Table) -> str:
     """The machine as Mermaid; edge labels are ``priority. id: guard``.
 
-    >>> from rules import load
+    >>> from baliza.rules import load
     >>> print(to_mermaid(load("paper")).splitlines()[2])
         [*] --> SEARCH
     """

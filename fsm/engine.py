@@ -27,8 +27,8 @@ from typing import Any
 
 from transitions import Machine
 
-from rules.evaluate import EvalError, compile_scalar
-from rules.model import OUTPUTS, Table, Transition
+from baliza.rules.evaluate import EvalError, compile_scalar
+from baliza.rules.model import OUTPUTS, Table, Transition
 
 
 class ControllerError(RuntimeError):
@@ -85,7 +85,7 @@ class TableController:
 
     Examples
     --------
-    >>> from rules import load
+    >>> from baliza.rules import load
     >>> c = TableController(load("paper"))
     >>> r = c.step({"SF1": 100.0, "SF2": 200.0, "SF3": 4000.0, "SR1": 100.0,
     ...             "SR2": 200.0, "SR3": 900.0, "heading": 0.0, "odometer": 0.0})

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import Loc
-from .expr import (
+from baliza.rules.errors import Loc
+from baliza.rules.expr import (
     CONSTANTS,
     Binary,
     BoolLit,
@@ -93,8 +93,8 @@ def compile_scalar(e: Expr) -> Fn:
 
     Examples
     --------
-    >>> from rules.expr import parse_expr, Symbol
-    >>> from rules.errors import Loc
+    >>> from baliza.rules.expr import parse_expr, Symbol
+    >>> from baliza.rules.errors import Loc
     >>> f = compile_scalar(parse_expr("sqrt(x) + 1", Loc("t", 1, 1), {"x": Symbol("x", "input")}))
     >>> f({"x": 4.0})
     3.0

@@ -30,7 +30,7 @@ from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Literal
 
-from .errors import ExprError, Loc, did_you_mean
+from baliza.rules.errors import ExprError, Loc, did_you_mean
 
 MAX_LENGTH = 400
 MAX_PAREN_DEPTH = 16
@@ -304,7 +304,7 @@ def parse_expr(
 
     Examples
     --------
-    >>> from rules.errors import Loc
+    >>> from baliza.rules.errors import Loc
     >>> e = parse_expr("2 * W + 30 deg", Loc("t", 1, 1), {"W": Symbol("W", "param")})
     >>> str(e), e.type
     ('2 * W + 30 * deg', 'num')

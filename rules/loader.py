@@ -23,7 +23,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Protocol, TypeVar
 
-from .errors import (
+from baliza.rules.errors import (
     ExprError,
     FileError,
     Loc,
@@ -32,9 +32,19 @@ from .errors import (
     SemanticError,
     did_you_mean,
 )
-from .evaluate import EvalError, compile_scalar
-from .expr import CONSTANTS, FUNCTIONS, BoolLit, Expr, Kind, Num, Symbol, Type, parse_expr
-from .model import (
+from baliza.rules.evaluate import EvalError, compile_scalar
+from baliza.rules.expr import (
+    CONSTANTS,
+    FUNCTIONS,
+    BoolLit,
+    Expr,
+    Kind,
+    Num,
+    Symbol,
+    Type,
+    parse_expr,
+)
+from baliza.rules.model import (
     METRICS,
     OUTPUTS,
     Assignment,
@@ -49,15 +59,15 @@ from .model import (
     Table,
     Transition,
 )
-from .schema import check_schema
-from .yamlnode import MapNode, Node, ScalarNode, SeqNode, node_at, parse_yaml
+from baliza.rules.schema import check_schema
+from baliza.rules.yamlnode import MapNode, Node, ScalarNode, SeqNode, node_at, parse_yaml
 
 MAX_FILE_BYTES = 1 << 20  # 1 MiB: far beyond any real table, small enough to read at once
 
 
 def bundled_tables() -> dict[str, str]:
     """Names of the tables shipped with baliza -> their resource paths."""
-    folder = resources.files("rules").joinpath("tables")
+    folder = resources.files("baliza.rules").joinpath("tables")
     out = {}
     for entry in folder.iterdir():
         if entry.name.endswith(".yaml"):

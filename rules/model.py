@@ -11,8 +11,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
-from .errors import Loc
-from .expr import Expr
+from baliza.rules.errors import Loc
+from baliza.rules.expr import Expr
 
 #: Final-pose metrics that acceptance criteria may read, with their units.
 METRICS: Mapping[str, str] = MappingProxyType(
@@ -201,7 +201,7 @@ class Table:
 
     @property
     def constants(self) -> Mapping[str, float]:
-        from .expr import CONSTANTS
+        from baliza.rules.expr import CONSTANTS
 
         values = dict(CONSTANTS)
         values.update({c.name: c.value for c in self.constants_decl})

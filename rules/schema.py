@@ -16,14 +16,14 @@ from typing import Any
 
 import jsonschema
 
-from .errors import SchemaError, did_you_mean
-from .yamlnode import MapNode, Node, node_at, to_plain
+from baliza.rules.errors import SchemaError, did_you_mean
+from baliza.rules.yamlnode import MapNode, Node, node_at, to_plain
 
 
 @lru_cache(maxsize=1)
 def table_schema() -> dict[str, Any]:
     """The JSON Schema of the rule-table format (draft 2020-12)."""
-    text = resources.files("rules").joinpath("schema.json").read_text(encoding="utf-8")
+    text = resources.files("baliza.rules").joinpath("schema.json").read_text(encoding="utf-8")
     schema: dict[str, Any] = json.loads(text)
     return schema
 

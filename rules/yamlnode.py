@@ -29,7 +29,7 @@ from ruamel.yaml import YAML
 from ruamel.yaml import events as ev
 from ruamel.yaml.error import MarkedYAMLError, YAMLError
 
-from .errors import Loc, RuleError, YamlError
+from baliza.rules.errors import Loc, RuleError, YamlError
 
 Scalar = str | int | float | bool | None
 

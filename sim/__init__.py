@@ -38,15 +38,15 @@ Errors
 
 from __future__ import annotations
 
-from .collision import CollisionChecker, Contact, swept_polygon
-from .errors import FaultSpecError, ScenarioError, SimError
-from .faults import Fault, FaultInjector, FaultSet, parse_fault
-from .loop import OUTCOME_KINDS, AcceptanceResult, Collision, Outcome, run
-from .manual import CommandRow, ScriptedController, load_commands
-from .metrics import FinalMetrics, final_metrics, paper_acceptance
-from .protocol import BEAMS, NO_RETURN, READING_KEYS, Command, Controller
-from .scenario import load_scenario, scenario_from_text
-from .sensors import (
+from baliza.sim.collision import CollisionChecker, Contact, swept_polygon
+from baliza.sim.errors import FaultSpecError, ScenarioError, SimError
+from baliza.sim.faults import Fault, FaultInjector, FaultSet, parse_fault
+from baliza.sim.loop import OUTCOME_KINDS, AcceptanceResult, Collision, Outcome, run
+from baliza.sim.manual import CommandRow, ScriptedController, load_commands
+from baliza.sim.metrics import FinalMetrics, final_metrics, paper_acceptance
+from baliza.sim.protocol import BEAMS, NO_RETURN, READING_KEYS, Command, Controller
+from baliza.sim.scenario import load_scenario, scenario_from_text
+from baliza.sim.sensors import (
     BEAM_ANGLES,
     CompassModel,
     LidarModel,
@@ -57,8 +57,8 @@ from .sensors import (
     full_scan,
     true_ranges,
 )
-from .trace import Trace
-from .vehicle import (
+from baliza.sim.trace import Trace
+from baliza.sim.vehicle import (
     Pose,
     VehicleParams,
     limit_command,
@@ -68,7 +68,7 @@ from .vehicle import (
     step_euler_np,
     wrap_angle,
 )
-from .world import FRONT_CAR, KERB, REAR_CAR, Obstacle, PaperLayout, World
+from baliza.sim.world import FRONT_CAR, KERB, REAR_CAR, Obstacle, PaperLayout, World
 
 __all__ = [
     "BEAMS",

@@ -71,8 +71,8 @@ noise (``slip_sigma > 0``) and controller rates other than every step.
 
 Example
 -------
->>> from sim import World
->>> from sim.batch import BatchWorld
+>>> from baliza.sim import World
+>>> from baliza.sim.batch import BatchWorld
 >>> bw = BatchWorld.from_worlds([World.paper(65.0, 900.0), World.paper(40.0, 800.0)])
 >>> bw.n, bw.seg_a.shape[1] >= 12
 (2, True)
@@ -89,10 +89,10 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
-from .collision import CollisionChecker, Contact
-from .protocol import BEAMS
-from .sensors import BEAM_ANGLES, SensorConfig, scanner_mounts
-from .vehicle import (
+from baliza.sim.collision import CollisionChecker, Contact
+from baliza.sim.protocol import BEAMS
+from baliza.sim.sensors import BEAM_ANGLES, SensorConfig, scanner_mounts
+from baliza.sim.vehicle import (
     Pose,
     VehicleParams,
     step_arc,
@@ -101,7 +101,7 @@ from .vehicle import (
     step_euler_np,
     wrap_angle_np,
 )
-from .world import World
+from baliza.sim.world import World
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

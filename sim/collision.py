@@ -45,8 +45,8 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
-from .vehicle import Pose, VehicleParams, footprint_corners_np
-from .world import World
+from baliza.sim.vehicle import Pose, VehicleParams, footprint_corners_np
+from baliza.sim.world import World
 
 FloatArray = NDArray[np.float64]
 

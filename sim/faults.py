@@ -42,8 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import FaultSpecError
-from .protocol import BEAMS, READING_KEYS
+from baliza.sim.errors import FaultSpecError
+from baliza.sim.protocol import BEAMS, READING_KEYS
 
 KINDS: tuple[str, ...] = ("dropout", "stuck", "spike", "bias", "drift", "latency")
 _ALIASES = {"nan": "dropout", "noreturn": "dropout", "no_return": "dropout"}

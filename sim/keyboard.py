@@ -21,9 +21,9 @@ import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from .protocol import Command
-from .vehicle import VehicleParams
-from .world import World
+from baliza.sim.protocol import Command
+from baliza.sim.vehicle import VehicleParams
+from baliza.sim.world import World
 
 _UP = {curses.KEY_UP, ord("w")}
 _DOWN = {curses.KEY_DOWN, ord("s")}
@@ -131,7 +131,7 @@ def drive_interactive(world: World, **run_kwargs: Any) -> Any:
     **run_kwargs
         Passed to :func:`sim.loop.run` (``t_max`` defaults to 600 s).
     """
-    from .loop import run
+    from baliza.sim.loop import run
 
     def main(screen: Any) -> Any:
         curses.curs_set(0)

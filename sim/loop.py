@@ -26,14 +26,14 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .collision import CollisionChecker
-from .faults import FaultInjector, FaultSet
-from .metrics import FinalMetrics, final_metrics
-from .protocol import READING_KEYS, Controller
-from .sensors import SensorConfig, SensorSuite
-from .trace import Trace, TraceRecorder
-from .vehicle import Pose, VehicleParams, limit_command, step_arc, step_euler
-from .world import World
+from baliza.sim.collision import CollisionChecker
+from baliza.sim.faults import FaultInjector, FaultSet
+from baliza.sim.metrics import FinalMetrics, final_metrics
+from baliza.sim.protocol import READING_KEYS, Controller
+from baliza.sim.sensors import SensorConfig, SensorSuite
+from baliza.sim.trace import Trace, TraceRecorder
+from baliza.sim.vehicle import Pose, VehicleParams, limit_command, step_arc, step_euler
+from baliza.sim.world import World
 
 OutcomeKind = Literal["parked", "collision", "refused", "timeout", "controller_error"]
 OUTCOME_KINDS: tuple[str, ...] = ("parked", "collision", "refused", "timeout", "controller_error")

@@ -23,8 +23,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import ScenarioError
-from .protocol import Command
+from baliza.sim.errors import ScenarioError
+from baliza.sim.protocol import Command
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 
 import shapely
 
-from .vehicle import Pose, VehicleParams, wrap_angle
-from .world import World
+from baliza.sim.vehicle import Pose, VehicleParams, wrap_angle
+from baliza.sim.world import World
 
 
 @dataclass(frozen=True)

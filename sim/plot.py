@@ -17,13 +17,13 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from .protocol import BEAMS
-from .sensors import BEAM_ANGLES, LidarModel, scanner_mounts
-from .vehicle import Pose, VehicleParams
-from .world import World
+from baliza.sim.protocol import BEAMS
+from baliza.sim.sensors import BEAM_ANGLES, LidarModel, scanner_mounts
+from baliza.sim.vehicle import Pose, VehicleParams
+from baliza.sim.world import World
 
 if TYPE_CHECKING:
-    from .loop import Outcome
+    from baliza.sim.loop import Outcome
 
 FORMATS = (".png", ".svg", ".pdf")
 _KIND_COLOUR = {"vehicle": "#8c9db5", "obstacle": "#c98b6b", "kerb": "#9a9a9a"}

@@ -41,9 +41,9 @@ from ruamel.yaml import YAML
 from ruamel.yaml import events as yaml_events
 from ruamel.yaml.error import MarkedYAMLError, YAMLError
 
-from .errors import ScenarioError
-from .vehicle import Pose, VehicleParams
-from .world import Obstacle, World, vehicle_polygon
+from baliza.sim.errors import ScenarioError
+from baliza.sim.vehicle import Pose, VehicleParams
+from baliza.sim.world import Obstacle, World, vehicle_polygon
 
 MAX_BYTES = 1_000_000
 MAX_OBSTACLES = 10_000

@@ -1,6 +1,6 @@
 """Sensor models: two Hokuyo URG-04LX laser scanners, a compass, wheel encoders.
 
-Mounting (``DESIGN.md``): the front scanner sits at the front-bumper centre
+Mounting (``docs/conventions.md``): the front scanner sits at the front-bumper centre
 ``(L - b, 0)`` facing forward, the rear scanner at the rear-bumper centre
 ``(-b, 0)`` facing backward. Each covers 240 deg in 0.36 deg steps (667 beams,
 symmetric about its axis). The six named beams have these vehicle-frame
@@ -35,11 +35,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .faults import FaultInjector
-from .protocol import BEAMS, NO_RETURN
-from .raycast import Segments, cast_rays
-from .vehicle import Pose, VehicleParams, wrap_angle
-from .world import World
+from baliza.sim.faults import FaultInjector
+from baliza.sim.protocol import BEAMS, NO_RETURN
+from baliza.sim.raycast import Segments, cast_rays
+from baliza.sim.vehicle import Pose, VehicleParams, wrap_angle
+from baliza.sim.world import World
 
 FloatArray = NDArray[np.float64]
 

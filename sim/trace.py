@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .protocol import READING_KEYS
+from baliza.sim.protocol import READING_KEYS
 
 FloatArray = NDArray[np.float64]
 

@@ -1,6 +1,6 @@
 """Vehicle geometry and kinematics: the bicycle model of the paper (Eq. 3, 4).
 
-Conventions (``DESIGN.md``): units mm, s, rad; the vehicle reference is the
+Conventions (``docs/conventions.md``): units mm, s, rad; the vehicle reference is the
 rear-axle centre; the heading ``phi`` is measured from +x counter-clockwise;
 a positive steering angle ``theta`` turns left. The body occupies
 ``x in [-b, L - b]``, ``y in [-W/2, W/2]`` in the vehicle frame.

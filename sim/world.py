@@ -1,6 +1,6 @@
 """The static world: kerb, parked vehicles and obstacles, start pose, end of road.
 
-The paper's layout (:meth:`World.paper`), in the conventions of ``DESIGN.md``:
+The paper's layout (:meth:`World.paper`), in the conventions of ``docs/conventions.md``:
 x along the kerb in the direction of the search drive, y to the left, the
 parked row and the kerb on the right (-y)::
 
@@ -25,8 +25,8 @@ import numpy as np
 import shapely
 from shapely import affinity
 
-from .raycast import Segments, polygon_segments
-from .vehicle import Pose, VehicleParams
+from baliza.sim.raycast import Segments, polygon_segments
+from baliza.sim.vehicle import Pose, VehicleParams
 
 ObstacleKind = Literal["vehicle", "obstacle", "kerb"]
 

@@ -2,19 +2,13 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-# pytest puts this folder on sys.path for this conftest; tests/rules, tests/fsm
-# and tests/sim would then shadow the packages of the same names (the editable
-# install finds them only after sys.path). Keep the project root in front.
+import pytest
+
+from baliza.rules import Table, load
+
 ROOT = Path(__file__).resolve().parents[1]
-if sys.path[:1] != [str(ROOT)]:
-    sys.path.insert(0, str(ROOT))
-
-import pytest  # noqa: E402
-
-from rules import Table, load  # noqa: E402
 
 DATA = Path(__file__).parent / "data"
 

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from rules import Table, bundled_tables
-from verify.cli import main
+from baliza.main import main
+from baliza.rules import Table, bundled_tables
 
 BAD = Path(__file__).parent / "data" / "bad"
 _DIAG = re.compile(r"^(?P<file>.+?):(?P<line>\d+):(?P<col>\d+): error: (?P<msg>.+)$")
@@ -19,7 +19,7 @@ _DIAG = re.compile(r"^(?P<file>.+?):(?P<line>\d+):(?P<col>\d+): error: (?P<msg>.
 
 def baliza(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
     """The real command line, in a fresh interpreter."""
-    return subprocess.run([sys.executable, "-m", "verify", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "baliza", *args], capture_output=True,
                           text=True, timeout=60, cwd=cwd)
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from verify.cli import main
+from baliza.main import main
 
 
 def test_sim_json_has_the_documented_keys(capsys: pytest.CaptureFixture[str]) -> None:

@@ -7,10 +7,10 @@ import math
 
 import pytest
 
-from rules import load
-from sim import FinalMetrics, Pose
-from verify.cli import main
-from verify.closedloop import (
+from baliza.main import main
+from baliza.rules import load
+from baliza.sim import FinalMetrics, Pose
+from baliza.verify.closedloop.world import (
     Scenario,
     parse_world_options,
     simulate,

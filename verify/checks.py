@@ -10,30 +10,24 @@ when that module exists) -> closed-loop search (:func:`closed_loop_results`, a h
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from typing import Any
 
-from rules.model import Table
-
-from .bmc import Analysis, Options
-from .bmc import results as bmc_results
-from .results import Location, Report, Result, Verdict
+from baliza.rules.model import Table
+from baliza.verify.results import Location, Report, Result, Verdict
+from baliza.verify.solver.bmc import Analysis, Options
+from baliza.verify.solver.bmc import results as bmc_results
 
 
 def geometry_hook(table: Table, replay: bool = True,
                   options: Options | None = None) -> list[Result]:
-    """Results of ``verify.geometry.geometry_results`` (Eq. 1 / Eq. 5), with the
-    per-query budget of ``options`` (``rlimit``, ``timeout`` backstop), or none while
-    that module does not exist yet."""
-    try:
-        from . import geometry  # type: ignore[attr-defined,unused-ignore]
+    """Results of :func:`baliza.verify.geometry.geometry_results` (Eq. 1 / Eq. 5), with
+    the per-query budget of ``options`` (``rlimit``, ``timeout`` backstop)."""
+    from baliza.verify.geometry.proofs import geometry_results
 
-        fn: Callable[..., list[Result]] = geometry.geometry_results
-    except (ImportError, AttributeError):
-        return []
     if options is None:
-        return list(fn(table, replay=replay))
-    return list(fn(table, replay=replay, rlimit=options.rlimit, timeout_s=options.timeout))
+        return list(geometry_results(table, replay=replay))
+    return list(geometry_results(table, replay=replay, rlimit=options.rlimit,
+                                 timeout_s=options.timeout))
 
 
 #: Default budget of the closed-loop search of ``baliza verify``: simulations of the
@@ -85,8 +79,8 @@ def closed_loop_results(table: Table, rules: str | None = None, *,
     """
     if budget <= 0:
         return []
-    from .search import fired_rules, search
-    from .search_space import SpaceError, preset_space
+    from baliza.verify.closedloop.search import fired_rules, search
+    from baliza.verify.closedloop.space import SpaceError, preset_space
 
     t0 = time.perf_counter()
     name = rules if rules is not None else table.file
@@ -134,11 +128,11 @@ def check_results(table: Table, options: Options | None = None) -> list[Result]:
     """The results of ``baliza check``: structure, then the z3 analysis (reachability,
     invariants, guards, vacuity, partial operations, output ranges) in a fresh z3
     context, so that the verdicts do not depend on what ran before in the process."""
-    from .guards import guard_results, vacuity_results
-    from .outputs import output_range_results
-    from .partial import partial_results
-    from .structural import structural_results
-    from .z3terms import fresh_context
+    from baliza.verify.solver.encode import fresh_context
+    from baliza.verify.solver.guards import guard_results, vacuity_results
+    from baliza.verify.solver.outputs import output_range_results
+    from baliza.verify.solver.partial import partial_results
+    from baliza.verify.solver.structural import structural_results
 
     opts = options or Options()
     results: list[Result] = list(structural_results(table))

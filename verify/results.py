@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from typing import Any
 
-from rules.errors import Loc
+from baliza.rules.errors import Loc
 
 
 class Verdict(StrEnum):

@@ -10,7 +10,7 @@
 # SR1 at I), and the arcs end after the planned arc length R * asin(q / 2R) on
 # the odometer instead of on the compass heading (a noisy heading crosses its
 # threshold early: with the 0.5 deg compass about 1 in 13 noisy runs missed the
-# in-row criterion). Our readings of the paper's geometry are in DESIGN.md:
+# in-row criterion). Our readings of the paper's geometry are in docs/conventions.md:
 # mm, s, rad inside; x along the kerb, y to the left; reference = rear-axle
 # centre; steer > 0 turns left; the parked row and the kerb are on the right.
 table: corrected

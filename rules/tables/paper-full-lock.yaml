@@ -1,6 +1,6 @@
 # The seed paper's automaton with the other reading of step 4: "the steering
 # wheel is turned completely to the other side" read as full lock (+theta_max)
-# instead of the mirror arc of step 3. Everything else is the `paper` table. Our readings of the paper's geometry are in DESIGN.md:
+# instead of the mirror arc of step 3. Everything else is the `paper` table. Our readings of the paper's geometry are in docs/conventions.md:
 # mm, s, rad inside; x along the kerb, y to the left; reference = rear-axle
 # centre; steer > 0 turns left; the parked row and the kerb are on the right.
 table: paper-full-lock

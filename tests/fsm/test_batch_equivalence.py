@@ -23,9 +23,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rules import load
-from verify.closedloop import Scenario, simulate
-from verify.sweep import simulate_batch
+from baliza.rules import load
+from baliza.verify.closedloop.world import Scenario, simulate
+from baliza.verify.sweep.grid import simulate_batch
 
 W, L = 260.0, 480.0
 POSE_TOL = 1e-6
@@ -122,7 +122,7 @@ def test_timeout_and_faults() -> None:
 
 def test_clearance_log_flushed_mid_run(monkeypatch: pytest.MonkeyPatch) -> None:
     """The deferred minimum clearances, flushed every few steps, still equal the reference's."""
-    from sim import batch as sim_batch
+    from baliza.sim import batch as sim_batch
 
     monkeypatch.setattr(sim_batch._ClearanceLog, "LIMIT", 7)
     scenarios = [Scenario(65.0, 900.0), Scenario(65.0, 1100.0),

@@ -17,9 +17,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fsm.batch import ERROR, BatchKernel, can_fail, compile_failure, run_kernel, visited_states
-from fsm.engine import ControllerError, TableController
-from rules import Table, load, load_text
+from baliza.fsm.batch import (
+    ERROR,
+    BatchKernel,
+    can_fail,
+    compile_failure,
+    run_kernel,
+    visited_states,
+)
+from baliza.fsm.engine import ControllerError, TableController
+from baliza.rules import Table, load, load_text
 
 PARTIAL = """\
 table: partial-ops

@@ -20,8 +20,8 @@ from typing import Any
 
 import pytest
 
-from fsm import ControllerError, StepResult, TableController
-from rules import Table, load
+from baliza.fsm import ControllerError, StepResult, TableController
+from baliza.rules import Table, load
 
 R_MIN = 580.2370205
 P_MIN = 688.4389956

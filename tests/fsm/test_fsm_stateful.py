@@ -22,9 +22,9 @@ from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, precondition, rule
 
-from fsm import ControllerError, TableController
-from rules import Table, load
-from rules import expr as X
+from baliza.fsm import ControllerError, TableController
+from baliza.rules import Table, load
+from baliza.rules import expr as X
 
 TABLE = load("paper")
 

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import pytest
 
-from rules import collect_errors
-from rules.loader import MAX_FILE_BYTES
-from verify.cli import main
+from baliza.main import main
+from baliza.rules import collect_errors
+from baliza.rules.loader import MAX_FILE_BYTES
 
 BAD = Path(__file__).parents[1] / "data" / "bad"
 SIDECAR = BAD / "expectations.toml"

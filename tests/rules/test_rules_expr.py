@@ -11,9 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rules import expr as X
-from rules.errors import ExprError, Loc
-from rules.evaluate import EvalError, compile_numpy, compile_scalar, evaluate
+from baliza.rules import expr as X
+from baliza.rules.errors import ExprError, Loc
+from baliza.rules.evaluate import EvalError, compile_numpy, compile_scalar, evaluate
 
 LOC = Loc("t.yaml", 3, 7)
 SCOPE = {n: X.Symbol(n, k) for n, k in

@@ -11,13 +11,13 @@ import jsonschema
 import pytest
 from ruamel.yaml import YAML
 
-import rules
-from rules import RuleErrors, Table, collect_errors, load, load_text
-from rules.errors import FileError, Loc, RuleError, SchemaError, YamlError, did_you_mean
-from rules.loader import build_table, read_source, resolve_source, validate_table
-from rules.schema import check_schema, table_schema
-from rules.yamlnode import MapNode, ScalarNode, SeqNode, parse_yaml, resolve_plain, to_plain
-from verify.cli import main
+from baliza import rules
+from baliza.main import main
+from baliza.rules import RuleErrors, Table, collect_errors, load, load_text
+from baliza.rules.errors import FileError, Loc, RuleError, SchemaError, YamlError, did_you_mean
+from baliza.rules.loader import build_table, read_source, resolve_source, validate_table
+from baliza.rules.schema import check_schema, table_schema
+from baliza.rules.yamlnode import MapNode, ScalarNode, SeqNode, parse_yaml, resolve_plain, to_plain
 
 MINI = """table: mini
 vehicle: {W: 260, L: 480, l: 335, b: 65, theta_max: 30 deg}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from sim import VehicleParams, World
+from baliza.sim import VehicleParams, World
 
 
 @pytest.fixture

@@ -8,8 +8,16 @@ import numpy as np
 import pytest
 import shapely
 
-from sim import CollisionChecker, Obstacle, Pose, VehicleParams, World, step_arc, swept_polygon
-from sim.collision import (
+from baliza.sim import (
+    CollisionChecker,
+    Obstacle,
+    Pose,
+    VehicleParams,
+    World,
+    step_arc,
+    swept_polygon,
+)
+from baliza.sim.collision import (
     clearance_matrix,
     footprint_polygons,
     intersects_matrix,
@@ -155,7 +163,7 @@ def test_step_reach_bounds_the_swept_hull(veh: VehicleParams) -> None:
     phi0 = rng.uniform(-1, 1, 30)
     v = rng.uniform(-300, 300, 30)
     th = rng.uniform(-0.5, 0.5, 30)
-    from sim import step_arc_np
+    from baliza.sim import step_arc_np
 
     x1, y1, phi1 = step_arc_np(x0, y0, phi0, v, th, 0.1, veh.l)
     reach = step_reach_np(x0, y0, phi0, x1, y1, phi1, veh)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sim import Fault, FaultInjector, FaultSet, FaultSpecError, parse_fault
+from baliza.sim import Fault, FaultInjector, FaultSet, FaultSpecError, parse_fault
 
 
 def clean(sf1: float = 500.0, heading: float = 0.0) -> dict[str, float]:

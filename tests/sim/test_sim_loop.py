@@ -9,7 +9,7 @@ from collections.abc import Mapping
 import numpy as np
 import pytest
 
-from sim import (
+from baliza.sim import (
     Command,
     Controller,
     Pose,

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from sim import ScenarioError, ScriptedController, World, load_commands, run
-from sim.plot import eq5_circles, plot_sensors, plot_trajectory
+from baliza.sim import ScenarioError, ScriptedController, World, load_commands, run
+from baliza.sim.plot import eq5_circles, plot_sensors, plot_trajectory
 
 
 def test_load_commands(tmp_path: Path) -> None:
@@ -104,7 +104,7 @@ def test_import_sim_loads_no_matplotlib() -> None:
 def test_keyboard_controller_with_fake_keys(paper_world: World) -> None:
     import curses
 
-    from sim.keyboard import KeyboardController
+    from baliza.sim.keyboard import KeyboardController
 
     script = {0.0: [curses.KEY_UP, curses.KEY_UP, curses.KEY_LEFT], 1.0: [ord(" ")],
               1.5: [ord("p")]}

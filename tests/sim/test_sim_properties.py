@@ -9,7 +9,15 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim import CollisionChecker, Obstacle, Pose, VehicleParams, World, step_arc, swept_polygon
+from baliza.sim import (
+    CollisionChecker,
+    Obstacle,
+    Pose,
+    VehicleParams,
+    World,
+    step_arc,
+    swept_polygon,
+)
 
 VEH = VehicleParams(v_max=2000.0)
 speeds = st.floats(-800.0, 800.0, allow_nan=False)

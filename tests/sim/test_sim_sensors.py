@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sim import (
+from baliza.sim import (
     BEAMS,
     CompassModel,
     LidarModel,
@@ -20,7 +20,7 @@ from sim import (
     full_scan,
     true_ranges,
 )
-from sim.sensors import beam_ranges_np
+from baliza.sim.sensors import beam_ranges_np
 
 W, L, B = 260.0, 480.0, 65.0
 

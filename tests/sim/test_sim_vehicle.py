@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sim import (
+from baliza.sim import (
     Pose,
     VehicleParams,
     limit_command,
@@ -17,7 +17,7 @@ from sim import (
     step_euler_np,
     wrap_angle,
 )
-from sim.vehicle import footprint_corners_np, turning_radius, wrap_angle_np
+from baliza.sim.vehicle import footprint_corners_np, turning_radius, wrap_angle_np
 
 
 def test_table2_defaults(veh: VehicleParams) -> None:

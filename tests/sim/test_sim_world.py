@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from sim import Pose, ScenarioError, VehicleParams, World, load_scenario, scenario_from_text
+from baliza.sim import Pose, ScenarioError, VehicleParams, World, load_scenario, scenario_from_text
 
 W, L, B = 260.0, 480.0, 65.0
 
@@ -139,8 +139,8 @@ def test_vehicle_from_scenario_is_used_for_paper() -> None:
     ],
 )
 def test_scenario_refuses_tags_and_aliases(text: str, message: str) -> None:
-    from sim.errors import ScenarioError
-    from sim.scenario import scenario_from_text
+    from baliza.sim.errors import ScenarioError
+    from baliza.sim.scenario import scenario_from_text
 
     with pytest.raises(ScenarioError, match=message):
         scenario_from_text(text, file="s.yaml")

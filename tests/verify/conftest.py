@@ -10,12 +10,12 @@ from typing import Any
 
 import pytest
 
-from rules import load, load_text
-from rules.model import Table
-from verify import checks
-from verify.bmc import Options
-from verify.checks import run_checks
-from verify.results import Report, Result
+from baliza.rules import load, load_text
+from baliza.rules.model import Table
+from baliza.verify import checks
+from baliza.verify.checks import run_checks
+from baliza.verify.results import Report, Result
+from baliza.verify.solver.bmc import Options
 
 #: Per-query budget of the tests (z3 resource units): deterministic like the
 #: default (``verify.budget.DEFAULT_RLIMIT``) but smaller, so that the queries that

@@ -6,7 +6,7 @@ from typing import Any
 
 import pytest
 
-from verify.results import Report, Verdict
+from baliza.verify.results import Report, Verdict
 
 P, V, U = Verdict.PROVED, Verdict.VIOLATED, Verdict.UNKNOWN
 
@@ -66,8 +66,8 @@ def test_paper_overall(paper_report: Report) -> None:
 
 def test_paper_witness_traces_replay(paper_report: Report) -> None:
     """Every reachability witness is an engine trace ending in its state."""
-    from rules import load
-    from verify.bmc import replay
+    from baliza.rules import load
+    from baliza.verify.solver.bmc import replay
 
     table = load("paper")
     for r in paper_report.results:

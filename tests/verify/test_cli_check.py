@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from verify.cli import main
+from baliza.main import main
 
 DEFECTS = Path(__file__).parent.parent / "data" / "defects"
 

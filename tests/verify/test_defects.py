@@ -15,9 +15,9 @@ from typing import Any
 
 import pytest
 
-from rules import load
-from verify.bmc import invariant_prop, replay
-from verify.results import Verdict
+from baliza.rules import load
+from baliza.verify.results import Verdict
+from baliza.verify.solver.bmc import invariant_prop, replay
 
 DEFECTS = sorted((Path(__file__).parent.parent / "data" / "defects").glob("*.yaml"))
 EXPECT = re.compile(r"^# expect: (\S+) (\d+)\s*$", re.M)

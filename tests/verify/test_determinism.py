@@ -17,11 +17,11 @@ from typing import Any
 import pytest
 import z3
 
-from rules import load
-from verify.bmc import Options, new_solver, timed_check
-from verify.checks import run_checks
-from verify.cli import main
-from verify.results import Report, Verdict
+from baliza.main import main
+from baliza.rules import load
+from baliza.verify.checks import run_checks
+from baliza.verify.results import Report, Verdict
+from baliza.verify.solver.bmc import Options, new_solver, timed_check
 
 
 def _verdicts(report: Report) -> dict[str, Verdict]:
@@ -53,7 +53,7 @@ def test_starved_budget_gives_the_same_unknowns(capsys: pytest.CaptureFixture[st
     heuristics break ties by -- does not carry the history of earlier runs, and a
     query right at the limit ends the same way in both."""
     root = Path(__file__).resolve().parents[2]
-    proc = subprocess.run([sys.executable, "-m", "verify", "check", "paper", "--format",
+    proc = subprocess.run([sys.executable, "-m", "baliza", "check", "paper", "--format",
                            "json", *STARVED, "--timeout", "60"],
                           cwd=root, capture_output=True, text=True, check=False)
     assert proc.returncode == 3, proc.stderr

@@ -11,17 +11,17 @@ import pytest
 import shapely
 import z3
 
-from rules import load, load_text
-from rules.model import Table
-from verify import geometry_plane as plane
-from verify.geometry import (
+from baliza.rules import load, load_text
+from baliza.rules.model import Table
+from baliza.verify.geometry import plane
+from baliza.verify.geometry.proofs import (
     PAPER_MARGIN,
     GeometryConfig,
     feasibility_boundary,
     geometry_results,
     maneuver_at,
 )
-from verify.results import Result, Verdict
+from baliza.verify.results import Result, Verdict
 
 PAPER_TEXT = (Path(__file__).resolve().parents[2] / "rules" / "tables" / "paper.yaml").read_text()
 GUARD = "when: R >= R_min\n"
@@ -219,7 +219,7 @@ def test_no_maneuver_section() -> None:
 
 
 def test_replay_in_simulator(tmp_path: Path) -> None:
-    from sim import OUTCOME_KINDS
+    from baliza.sim import OUTCOME_KINDS
 
     t = _variant(tmp_path, "g09", GUARD, "when: R >= 0.9 * R_min\n")
     cfg = GeometryConfig(boundary_d=(0.25,), replay_offsets=(-10.0, 10.0))

@@ -6,8 +6,8 @@ import re
 from pathlib import Path
 from typing import Any
 
-from rules.loader import bundled_tables
-from verify.results import Report, Verdict
+from baliza.rules.loader import bundled_tables
+from baliza.verify.results import Report, Verdict
 
 PAPER = Path(bundled_tables()["paper"]).read_text()
 

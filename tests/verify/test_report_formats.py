@@ -9,12 +9,12 @@ from xml.etree import ElementTree as ET
 
 import jsonschema
 
-from verify import report as rep
-from verify.results import Report
+from baliza.verify.report import formats as rep
+from baliza.verify.results import Report
 
 
 def _schema() -> dict:
-    return json.loads(resources.files("verify").joinpath("report_schema.json").read_text())
+    return json.loads(resources.files("baliza.verify.report").joinpath("schema.json").read_text())
 
 
 def test_json_validates(paper_report: Report) -> None:

@@ -13,12 +13,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rules import Table, load
-from verify.cli import main
-from verify.closedloop import Scenario, parse_world_options, simulate
-from verify.search import fired_rules, search
-from verify.search_props import PropertyJudge
-from verify.search_space import (
+from baliza.main import main
+from baliza.rules import Table, load
+from baliza.verify.closedloop.properties import PropertyJudge
+from baliza.verify.closedloop.search import fired_rules, search
+from baliza.verify.closedloop.space import (
     FAULT_MENU,
     PRESETS,
     SearchSpace,
@@ -27,7 +26,8 @@ from verify.search_space import (
     parse_range_option,
     preset_space,
 )
-from verify.search_space import Interval as Iv
+from baliza.verify.closedloop.space import Interval as Iv
+from baliza.verify.closedloop.world import Scenario, parse_world_options, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFECT = str(ROOT / "tests" / "data" / "search" / "corrected-no-rmin.yaml")
@@ -128,7 +128,7 @@ def test_decode_stays_in_the_space_and_replays_as_parsed(u: list[float]) -> None
     assert parse_world_options(worlds) == dict(sc.world)
     faults = [argv[i + 1] for i, a in enumerate(argv) if a == "--fault"]
     assert tuple(faults) == sc.faults
-    from sim import FaultSet
+    from baliza.sim import FaultSet
 
     assert len(FaultSet.parse(list(sc.faults))) == len(sc.faults)
 
@@ -142,7 +142,7 @@ def test_scenario_omits_defaults(corrected: Table) -> None:
 
 
 def test_fault_menu_specs_parse() -> None:
-    from sim import FaultSet
+    from baliza.sim import FaultSet
 
     for tpl in FAULT_MENU.values():
         v = None if tpl.value is None else tpl.value.hi
@@ -152,7 +152,7 @@ def test_fault_menu_specs_parse() -> None:
 
 
 def test_every_preset_builds_for_every_shipped_table() -> None:
-    from rules import bundled_tables
+    from baliza.rules import bundled_tables
 
     for name in bundled_tables():
         for preset in PRESETS:
@@ -261,7 +261,7 @@ def test_cli_counterexample_report_plot_and_replay(
     assert fig.exists() and fig.stat().st_size > 1000
     # the replay command, run as a separate process, reproduces the final pose exactly
     argv = shlex.split(cex["replay"])
-    proc = subprocess.run([sys.executable, "-m", "verify", *argv[1:], "--json"],
+    proc = subprocess.run([sys.executable, "-m", "baliza", *argv[1:], "--json"],
                           capture_output=True, text=True, cwd=ROOT, check=True)
     replayed = json.loads(proc.stdout)
     assert replayed["final_pose"] == cex["outcome"]["final_pose"]
@@ -292,7 +292,7 @@ def test_noisy_faulty_counterexample_replays_bit_for_bit(
 
 
 def test_refusal_bound_agrees_with_the_geometry_module(paper: Table) -> None:
-    geometry = pytest.importorskip("verify.geometry")
+    geometry = pytest.importorskip("baliza.verify.geometry.proofs")
     boundary = geometry.feasibility_boundary(paper, [65.0])
     assert PropertyJudge(paper).needed_gap(65.0) == pytest.approx(float(boundary.p_star[0]),
                                                                  abs=1e-3)

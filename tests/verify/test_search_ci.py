@@ -20,10 +20,10 @@ from pathlib import Path
 
 import pytest
 
-from rules import bundled_tables, load
-from verify.cli import main
-from verify.search import search
-from verify.search_space import preset_space
+from baliza.main import main
+from baliza.rules import bundled_tables, load
+from baliza.verify.closedloop.search import search
+from baliza.verify.closedloop.space import preset_space
 
 DEFECTS = Path(__file__).resolve().parents[1] / "data" / "search"
 

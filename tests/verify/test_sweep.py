@@ -10,9 +10,9 @@ from typing import Any
 
 import pytest
 
-from rules import load
-from verify.cli import main
-from verify.sweep import (
+from baliza.main import main
+from baliza.rules import load
+from baliza.verify.sweep.grid import (
     CLASSES,
     Progress,
     SweepSpec,
@@ -113,7 +113,7 @@ def test_cli_sweep_rejects_bad_options(bad: list[str]) -> None:
 
 def test_dask_local_cluster_matches_local() -> None:
     pytest.importorskip("distributed")
-    from verify.distributed import dask_executor
+    from baliza.verify.sweep.executors import dask_executor
 
     local = sweep(SPEC, workers=1)
     dask = sweep(SPEC, executor=dask_executor(workers=1, processes=False), chunk=2)

@@ -17,12 +17,12 @@ from typing import Any
 
 import pytest
 
-from rules import load
-from verify import checks
-from verify.checks import SEARCH_BUDGET, closed_loop_results
-from verify.cli import main
-from verify.report import to_junit, to_text
-from verify.results import Report, Verdict
+from baliza.main import main
+from baliza.rules import load
+from baliza.verify import checks
+from baliza.verify.checks import SEARCH_BUDGET, closed_loop_results
+from baliza.verify.report.formats import to_junit, to_text
+from baliza.verify.results import Report, Verdict
 
 
 @pytest.fixture(scope="module")

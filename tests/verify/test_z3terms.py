@@ -8,10 +8,10 @@ import z3
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rules import load
-from rules.errors import Loc
-from rules.expr import Symbol, parse_expr
-from verify.z3terms import Ctx, to_float
+from baliza.rules import load
+from baliza.rules.errors import Loc
+from baliza.rules.expr import Symbol, parse_expr
+from baliza.verify.solver.encode import Ctx, to_float
 
 TABLE = load("paper")
 SCOPE = {"x": Symbol("x", "input"), "y": Symbol("y", "input")}

@@ -1,7 +1,7 @@
 # Seeded defect: d is latched so that W + d can be 0 in Eq. 5.
 # expect: partial.division 128
 # The five-step parallel-parking automaton of the seed paper, as faithfully as
-# the text allows. Our readings of the paper's geometry are in DESIGN.md:
+# the text allows. Our readings of the paper's geometry are in docs/conventions.md:
 # mm, s, rad inside; x along the kerb, y to the left; reference = rear-axle
 # centre; steer > 0 turns left; the parked row and the kerb are on the right.
 table: defect-div-zero

@@ -1,7 +1,7 @@
 # Seeded defect: S3.refuse leads into a non-final state without transitions.
 # expect: structure.trap 98
 # The five-step parallel-parking automaton of the seed paper, as faithfully as
-# the text allows. Our readings of the paper's geometry are in DESIGN.md:
+# the text allows. Our readings of the paper's geometry are in docs/conventions.md:
 # mm, s, rad inside; x along the kerb, y to the left; reference = rear-axle
 # centre; steer > 0 turns left; the parked row and the kerb are on the right.
 table: defect-trap

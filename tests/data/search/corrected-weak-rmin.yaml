@@ -8,7 +8,7 @@
 # early at SR3 <= s: the car ends about 4 deg from parallel. This table plans
 # the S over q = p - s instead (F' leaves the safety distance s behind the car),
 # ends step 4 when the heading is back to parallel (SR3 <= s / 2 stays as a
-# safety stop, with priority), and requires R >= R_min for the planned S. Our readings of the paper's geometry are in DESIGN.md:
+# safety stop, with priority), and requires R >= R_min for the planned S. Our readings of the paper's geometry are in docs/conventions.md:
 # mm, s, rad inside; x along the kerb, y to the left; reference = rear-axle
 # centre; steer > 0 turns left; the parked row and the kerb are on the right.
 table: corrected-weak-rmin

@@ -7,8 +7,8 @@ import json
 import sys
 from typing import Any
 
-from rules.loader import bundled_tables, collect_errors, load
-from rules.schema import table_schema
+from baliza.rules.loader import bundled_tables, collect_errors, load
+from baliza.rules.schema import table_schema
 
 
 def add_parser(sub: Any) -> None:
@@ -58,7 +58,7 @@ def cmd_tables(args: argparse.Namespace) -> int:
 
 
 def cmd_diagram(args: argparse.Namespace) -> int:
-    from fsm.diagram import to_dot, to_mermaid
+    from baliza.fsm.diagram import to_dot, to_mermaid
 
     table = load(args.rules)
     print(to_mermaid(table) if args.format == "mermaid" else to_dot(table))

@@ -50,7 +50,7 @@ def add_parser(sub: Any) -> None:
 
 def parse_range(text: str, what: str) -> tuple[float, float, int]:
     """``"A:B:N"`` (or ``"A"``) -> ``(A, B, N)``; raises ``UsageError``."""
-    from verify.cli import UsageError
+    from baliza.main import UsageError
 
     parts = text.split(":")
     try:
@@ -75,10 +75,10 @@ def parse_range(text: str, what: str) -> tuple[float, float, int]:
 def cmd_sweep(args: argparse.Namespace) -> int:
     import os
 
-    from rules import load
-    from verify.cli import UsageError
-    from verify.closedloop import parse_world_options
-    from verify.sweep import SweepSpec, default_ranges, linspace, plot_map, sweep
+    from baliza.main import UsageError
+    from baliza.rules import load
+    from baliza.verify.closedloop.world import parse_world_options
+    from baliza.verify.sweep.grid import SweepSpec, default_ranges, linspace, plot_map, sweep
 
     table = load(args.rules)
     (d_lo, d_hi, n_d), (p_lo, p_hi, n_p) = default_ranges(table)
@@ -107,7 +107,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                      dt=args.dt, t_max=args.t_max)
     executor = None
     if args.backend == "dask":
-        from verify.distributed import DaskUnavailable, dask_executor
+        from baliza.verify.sweep.executors import DaskUnavailable, dask_executor
 
         try:
             executor = dask_executor(args.scheduler, workers=workers)

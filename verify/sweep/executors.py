@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Any
 
-from verify.sweep import Executor, SweepSpec, run_chunk
+from baliza.verify.sweep.grid import Executor, SweepSpec, run_chunk
 
 
 class DaskUnavailable(RuntimeError):

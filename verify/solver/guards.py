@@ -34,13 +34,12 @@ from typing import Any
 
 import z3
 
-from rules.evaluate import EvalError, compile_scalar
-from rules.expr import Name
-from rules.model import Table, Transition
-
-from .bmc import Analysis, Encoder, Frame, Unrolling, new_solver, timed_check
-from .results import Location, Result, Verdict
-from .z3terms import model_value
+from baliza.rules.evaluate import EvalError, compile_scalar
+from baliza.rules.expr import Name
+from baliza.rules.model import Table, Transition
+from baliza.verify.results import Location, Result, Verdict
+from baliza.verify.solver.bmc import Analysis, Encoder, Frame, Unrolling, new_solver, timed_check
+from baliza.verify.solver.encode import model_value
 
 
 def _point(fr: Frame, x: Any, m: z3.ModelRef, state: str) -> dict[str, Any]:
@@ -269,7 +268,7 @@ def _stay_trace(table: Table, an: Analysis, state: str) -> list[dict[str, Any]] 
 
 def vacuity_results(table: Table, an: Analysis) -> list[Result]:
     """``invariant.vacuity``: invariants that hold vacuously (warning)."""
-    from .structural import graph_reachable
+    from baliza.verify.solver.structural import graph_reachable
 
     greach = graph_reachable(table)
     out: list[Result] = []

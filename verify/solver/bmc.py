@@ -63,14 +63,13 @@ from typing import Any
 
 import z3
 
-from rules.errors import Loc
-from rules.evaluate import EvalError, compile_scalar
-from rules.expr import Expr
-from rules.model import OUTPUTS, Table
-
-from .budget import DEFAULT_BACKSTOP, DEFAULT_RLIMIT
-from .results import Location, Result, Verdict
-from .z3terms import (
+from baliza.rules.errors import Loc
+from baliza.rules.evaluate import EvalError, compile_scalar
+from baliza.rules.expr import Expr
+from baliza.rules.model import OUTPUTS, Table
+from baliza.verify.budget import DEFAULT_BACKSTOP, DEFAULT_RLIMIT
+from baliza.verify.results import Location, Result, Verdict
+from baliza.verify.solver.encode import (
     Ctx,
     Obligation,
     budget_solver,
@@ -321,7 +320,7 @@ def _name_of(term: z3.ExprRef) -> str:
 
 
 def _real(v: float) -> z3.ArithRef:
-    from .z3terms import rational
+    from baliza.verify.solver.encode import rational
 
     return rational(float(v))
 
@@ -407,7 +406,7 @@ def aux_props(table: Table) -> list[Prop]:
     * latched relations: after ``r := e`` (``e`` reads registers only), ``r == e``
       holds in the states reachable without leaving the relation's states.
     """
-    from .structural import successors
+    from baliza.verify.solver.structural import successors
 
     input_names = {i.name for i in table.inputs}
     reg_names = {r.name for r in table.registers}
@@ -485,7 +484,7 @@ _CONTROLLERS: dict[int, tuple[Table, Any]] = {}
 
 
 def _controller(table: Table) -> Any:
-    from fsm.engine import TableController
+    from baliza.fsm.engine import TableController
 
     hit = _CONTROLLERS.get(id(table))
     if hit is None or hit[0] is not table:
@@ -502,7 +501,7 @@ def replay(table: Table, inputs: Sequence[Mapping[str, float]]) -> tuple[list[di
                                                                          str | None]:
     """Run the reference engine (:class:`fsm.engine.TableController`, from its
     initial state) on ``inputs``; the trace rows and the engine's error, if any."""
-    from fsm.engine import ControllerError
+    from baliza.fsm.engine import ControllerError
 
     ctl = _controller(table)
     rows: list[dict[str, Any]] = []

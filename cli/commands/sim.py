@@ -64,7 +64,7 @@ def _world_args(p: argparse.ArgumentParser) -> None:
 
 
 def _check_numbers(args: argparse.Namespace) -> None:
-    from verify.cli import UsageError
+    from baliza.main import UsageError
 
     for name in ("d", "p", "dt", "t_max"):
         v = getattr(args, name)
@@ -79,9 +79,14 @@ def _check_numbers(args: argparse.Namespace) -> None:
 
 
 def _world(args: argparse.Namespace, table: Any) -> Any:
-    from sim import load_scenario
-    from verify.cli import UsageError
-    from verify.closedloop import Scenario, paper_world, parse_world_options, vehicle_of
+    from baliza.main import UsageError
+    from baliza.sim import load_scenario
+    from baliza.verify.closedloop.world import (
+        Scenario,
+        paper_world,
+        parse_world_options,
+        vehicle_of,
+    )
 
     try:
         extra = parse_world_options(args.world)
@@ -98,9 +103,9 @@ def _world(args: argparse.Namespace, table: Any) -> Any:
 
 
 def _run(args: argparse.Namespace, controller: Any, table: Any) -> int:
-    from sim import FaultSpecError, ScenarioError, run
-    from verify.cli import UsageError
-    from verify.closedloop import table_acceptance, vehicle_of
+    from baliza.main import UsageError
+    from baliza.sim import FaultSpecError, ScenarioError, run
+    from baliza.verify.closedloop.world import table_acceptance, vehicle_of
 
     _check_numbers(args)
     try:
@@ -121,7 +126,7 @@ def _run(args: argparse.Namespace, controller: Any, table: Any) -> int:
     if sc is not None and table is not None:
         data["replay"] = sc.replay_command(args.rules)
     if args.plot or args.sensors_plot:
-        from sim import plot
+        from baliza.sim import plot
 
         if args.plot:
             plot.plot_trajectory(outcome, world, args.plot)
@@ -135,15 +140,15 @@ def _run(args: argparse.Namespace, controller: Any, table: Any) -> int:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    from fsm.engine import TableController
-    from rules import load
+    from baliza.fsm.engine import TableController
+    from baliza.rules import load
 
     table = load(args.rules)
     return _run(args, TableController(table), table)
 
 
 def cmd_manual(args: argparse.Namespace) -> int:
-    from sim import ScenarioError, ScriptedController, load_commands
+    from baliza.sim import ScenarioError, ScriptedController, load_commands
 
     try:
         rows = load_commands(args.commands)
@@ -154,9 +159,9 @@ def cmd_manual(args: argparse.Namespace) -> int:
 
 
 def cmd_drive(args: argparse.Namespace) -> int:
-    from sim import ScenarioError
-    from sim.keyboard import drive_interactive
-    from verify.cli import UsageError
+    from baliza.main import UsageError
+    from baliza.sim import ScenarioError
+    from baliza.sim.keyboard import drive_interactive
 
     if not (sys.stdin.isatty() and sys.stdout.isatty()):
         raise UsageError("baliza drive needs a terminal; use 'baliza manual FILE.csv' to replay "

@@ -32,11 +32,10 @@ from typing import Any
 
 import z3
 
-from rules.model import OUTPUTS, Table
-
-from .bmc import Analysis, Encoder, Unrolling, _real, timed_check
-from .results import Location, Result, Verdict
-from .z3terms import model_value
+from baliza.rules.model import OUTPUTS, Table
+from baliza.verify.results import Location, Result, Verdict
+from baliza.verify.solver.bmc import Analysis, Encoder, Unrolling, _real, timed_check
+from baliza.verify.solver.encode import model_value
 
 
 def output_range_results(table: Table, an: Analysis) -> list[Result]:

@@ -47,11 +47,11 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from rules.evaluate import compile_scalar
-from rules.expr import Compare
-from rules.model import METRICS, Table
-from sim import Outcome
-from verify.closedloop import Scenario
+from baliza.rules.evaluate import compile_scalar
+from baliza.rules.expr import Compare
+from baliza.rules.model import METRICS, Table
+from baliza.sim import Outcome
+from baliza.verify.closedloop.world import Scenario
 
 #: Property names, in classification priority (a run violating several is
 #: classified by the first).

@@ -20,9 +20,9 @@ DEFAULT_BUDGET = 100
 
 def add_parser(sub: Any) -> None:
     """Register the ``search`` sub-command."""
-    from verify.search import METHODS
-    from verify.search_props import PROPERTIES
-    from verify.search_space import FAULT_MENU, FLOAT_DIMS, PRESETS
+    from baliza.verify.closedloop.properties import PROPERTIES
+    from baliza.verify.closedloop.search import METHODS
+    from baliza.verify.closedloop.space import FAULT_MENU, FLOAT_DIMS, PRESETS
 
     p = sub.add_parser(
         "search",
@@ -70,7 +70,7 @@ def add_parser(sub: Any) -> None:
 def _space(args: argparse.Namespace, table: Any) -> Any:
     from pathlib import Path
 
-    from verify.search_space import PRESETS, load_space, parse_range_option, preset_space
+    from baliza.verify.closedloop.space import PRESETS, load_space, parse_range_option, preset_space
 
     if args.space in PRESETS and not Path(args.space).exists():
         space = preset_space(args.space, table)
@@ -89,11 +89,16 @@ def _space(args: argparse.Namespace, table: Any) -> Any:
 
 def cmd_search(args: argparse.Namespace) -> int:
     """Run the search; print the summary or JSON; return the exit code."""
-    from rules import load
-    from verify.cli import UsageError
-    from verify.search import counterexample_report, format_result, plot_counterexample, search
-    from verify.search_props import PROPERTIES
-    from verify.search_space import SpaceError
+    from baliza.main import UsageError
+    from baliza.rules import load
+    from baliza.verify.closedloop.properties import PROPERTIES
+    from baliza.verify.closedloop.search import (
+        counterexample_report,
+        format_result,
+        plot_counterexample,
+        search,
+    )
+    from baliza.verify.closedloop.space import SpaceError
 
     for name in ("time", "dt", "t_max", "refusal_margin"):
         v = getattr(args, name)

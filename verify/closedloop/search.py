@@ -44,11 +44,11 @@ from typing import Any
 
 import numpy as np
 
-from rules.model import Table
-from sim import Outcome
-from verify.closedloop import Scenario, build_world, simulate
-from verify.search_props import PROPERTIES, Judgement, PropertyJudge, Violation
-from verify.search_space import SearchSpace
+from baliza.rules.model import Table
+from baliza.sim import Outcome
+from baliza.verify.closedloop.properties import PROPERTIES, Judgement, PropertyJudge, Violation
+from baliza.verify.closedloop.space import SearchSpace
+from baliza.verify.closedloop.world import Scenario, build_world, simulate
 
 METHODS: tuple[str, ...] = ("hypothesis", "random", "guided")
 
@@ -535,7 +535,7 @@ def counterexample_report(table: Table, cex: Counterexample) -> dict[str, Any]:
     data = out.to_json()
     impact = None
     if out.collision is not None:
-        from verify.closedloop import vehicle_of
+        from baliza.verify.closedloop.world import vehicle_of
 
         c = out.collision
         world = build_world(table, cex.scenario)
@@ -568,7 +568,7 @@ def counterexample_report(table: Table, cex: Counterexample) -> dict[str, Any]:
 
 def plot_counterexample(table: Table, cex: Counterexample, path: str) -> Path:
     """The trajectory figure of a counterexample (``sim.plot``)."""
-    from sim import plot
+    from baliza.sim import plot
 
     world = build_world(table, cex.scenario)
     return Path(plot.plot_trajectory(cex.outcome, world, path,

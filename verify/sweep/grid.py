@@ -36,11 +36,11 @@ from typing import Any, TextIO
 import numpy as np
 from numpy.typing import NDArray
 
-from fsm.batch import KernelController, visited_states
-from rules.evaluate import compile_numpy
-from rules.model import METRICS, Table
-from sim import AcceptanceResult, Collision, FinalMetrics, Outcome, Pose
-from sim.batch import (
+from baliza.fsm.batch import KernelController, visited_states
+from baliza.rules.evaluate import compile_numpy
+from baliza.rules.model import METRICS, Table
+from baliza.sim import AcceptanceResult, Collision, FinalMetrics, Outcome, Pose
+from baliza.sim.batch import (
     COLLISION,
     CONTROLLER_ERROR,
     KIND_NAMES,
@@ -49,7 +49,7 @@ from sim.batch import (
     empty_result,
     run_batch,
 )
-from verify.closedloop import Scenario, build_world, simulate, vehicle_of
+from baliza.verify.closedloop.world import Scenario, build_world, simulate, vehicle_of
 
 FloatArray = NDArray[np.float64]
 
@@ -302,7 +302,7 @@ _TABLES: dict[str, Table] = {}
 def _table(rules: str) -> Table:
     t = _TABLES.get(rules)
     if t is None:
-        from rules import load
+        from baliza.rules import load
 
         t = _TABLES[rules] = load(rules)
     return t
@@ -588,7 +588,7 @@ def plot_map(result: SweepResult, path: str | os.PathLike[str], table: Table,
     note = ""
     if boundary:
         try:
-            from verify.geometry import feasibility_boundary
+            from baliza.verify.geometry.proofs import feasibility_boundary
 
             # the verifier is exact but not cheap: at most 14 d values, joined by a line
             pick = np.unique(np.linspace(0, ds.size - 1, min(ds.size, 14)).round().astype(int))

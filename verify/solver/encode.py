@@ -64,7 +64,7 @@ from typing import Any
 
 import z3
 
-from rules.expr import (
+from baliza.rules.expr import (
     Binary,
     BoolLit,
     BoolOp,
@@ -76,7 +76,7 @@ from rules.expr import (
     Num,
     Unary,
 )
-from rules.model import Table
+from baliza.rules.model import Table
 
 #: Relative half-width of the enclosure of a transcendental value at a constant argument.
 ENCLOSURE_REL = 1e-9
@@ -446,7 +446,7 @@ def _enclose(v: z3.ArithRef, value: float) -> list[z3.BoolRef]:
 
 def _constant_value(e: Expr, table: Table) -> float | None:
     """The float value of ``e`` if it reads only constants, else ``None``."""
-    from rules.evaluate import EvalError, compile_scalar
+    from baliza.rules.evaluate import EvalError, compile_scalar
 
     if any(n.kind not in ("const", "param") for n in e.walk() if isinstance(n, Name)):
         return None

@@ -54,14 +54,20 @@ from typing import Any
 import numpy as np
 import z3
 
-from rules.evaluate import EvalError, compile_scalar
-from rules.model import State, Table, Transition
-
-from . import geometry_plane as plane
-from .budget import DEFAULT_BACKSTOP, DEFAULT_GEOMETRY_RLIMIT
-from .geometry_z3 import Ang, Trans, Unsupported, rational, reciprocal_times, to_float
-from .results import Location, Result, Verdict
-from .z3terms import budget_solver, unknown_reason
+from baliza.rules.evaluate import EvalError, compile_scalar
+from baliza.rules.model import State, Table, Transition
+from baliza.verify.budget import DEFAULT_BACKSTOP, DEFAULT_GEOMETRY_RLIMIT
+from baliza.verify.geometry import plane
+from baliza.verify.geometry.exact import (
+    Ang,
+    Trans,
+    Unsupported,
+    rational,
+    reciprocal_times,
+    to_float,
+)
+from baliza.verify.results import Location, Result, Verdict
+from baliza.verify.solver.encode import budget_solver, unknown_reason
 
 #: Share of the budget given to each certificate before the direct clearance query.
 CERTIFICATE_SHARE = 0.1
@@ -93,7 +99,7 @@ class GeometryConfig:
         Parked cars' right sides to the kerb [mm] (the simulator's default).
     x_front : float or None
         x of the front parked car's rear bumper in the frame of Eq. 5 [mm];
-        default ``-b`` (DESIGN.md: at ``I`` the rear bumpers are level).
+        default ``-b`` (docs/conventions.md: at ``I`` the rear bumpers are level).
     rel_tol : float
         Relative tolerance of the equalities and of the steering limit (the
         float rounding of the table's constants) [-].
@@ -242,7 +248,7 @@ def _odometer_on_path(sp: _Spec, i: int, p: Any) -> Any:
 
 def _readings(sp: _Spec, d: Any) -> dict[str, Any]:
     """Ideal readings along steps 1 and 2: SR1/SF1 look right at the parked row's left side
-    (DESIGN.md), heading 0 (the odometer is :func:`_odometer_on_path`)."""
+    (docs/conventions.md), heading 0 (the odometer is :func:`_odometer_on_path`)."""
     return {"SR1": sp.W / 2 + d, "SF1": sp.W / 2 + d, "heading": 0.0}
 
 
@@ -984,7 +990,8 @@ class _Run:
             return (f"at F (d={q.d:.1f} mm, p={q.p:.1f} mm, planned length "
                     f"{sp.planned} = {q.length:.1f} mm) the rear bumper is at "
                     f"x = {-q.length - sp.b:.1f} mm, {what} "
-                    f"(gap {gap_f(q):.1f} mm): under DESIGN.md's reading (rear bumpers level at I) "
+                    f"(gap {gap_f(q):.1f} mm): with the rear bumpers level at I "
+                    "(docs/conventions.md) "
                     "the ideal S ends in contact with the rear car; the table's step-4 stop "
                     "ends arc 2 before F")
 
@@ -1317,8 +1324,8 @@ def _boundary_replay(run: _Run, bd: Boundary) -> list[dict[str, Any]]:
 def _simulate(sp: _Spec, d: float, p: float) -> dict[str, Any]:
     """One noise-free closed-loop run of the table on the paper's world."""
     try:
-        from fsm.engine import TableController
-        from sim import VehicleParams, World, run
+        from baliza.fsm.engine import TableController
+        from baliza.sim import VehicleParams, World, run
     except ImportError as exc:  # pragma: no cover - the simulator is part of the package
         return {"outcome": "unavailable", "reason": str(exc)}
     k = sp.table.constants

@@ -54,11 +54,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rules.errors import Loc, RuleError
-from rules.evaluate import compile_scalar
-from rules.expr import Symbol, parse_expr
-from rules.model import Table
-from verify.closedloop import Scenario
+from baliza.rules.errors import Loc, RuleError
+from baliza.rules.evaluate import compile_scalar
+from baliza.rules.expr import Symbol, parse_expr
+from baliza.rules.model import Table
+from baliza.verify.closedloop.world import Scenario
 
 
 class SpaceError(ValueError):
@@ -456,7 +456,7 @@ def _is_default(name: str, value: float) -> bool:
 
 
 def _constant_env(table: Table) -> tuple[dict[str, Symbol], dict[str, float]]:
-    from rules.expr import CONSTANTS
+    from baliza.rules.expr import CONSTANTS
 
     consts = dict(table.constants)
     return {k: Symbol(k, "const" if k in CONSTANTS else "param") for k in consts}, consts
@@ -600,7 +600,7 @@ def load_space(path: str | Path, table: Table) -> SearchSpace:
             raise SpaceError(f"{path}:{exc.lineno}:{exc.colno}: invalid JSON: {exc.msg}") \
                 from None
     else:
-        from rules.yamlnode import parse_yaml, to_plain
+        from baliza.rules.yamlnode import parse_yaml, to_plain
 
         try:
             data = to_plain(parse_yaml(text, str(path)))

@@ -13,10 +13,10 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from fsm.engine import TableController
-from rules.evaluate import compile_scalar
-from rules.model import METRICS, Table
-from sim import FinalMetrics, Outcome, Pose, VehicleParams, World, run
+from baliza.fsm.engine import TableController
+from baliza.rules.evaluate import compile_scalar
+from baliza.rules.model import METRICS, Table
+from baliza.sim import FinalMetrics, Outcome, Pose, VehicleParams, World, run
 
 
 def vehicle_of(table: Table) -> VehicleParams:

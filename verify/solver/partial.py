@@ -29,11 +29,10 @@ from typing import Any
 
 import z3
 
-from rules.model import Table
-
-from .bmc import Analysis, StepObligation, Unrolling, timed_check
-from .results import Location, Result, Verdict
-from .z3terms import model_value
+from baliza.rules.model import Table
+from baliza.verify.results import Location, Result, Verdict
+from baliza.verify.solver.bmc import Analysis, StepObligation, Unrolling, timed_check
+from baliza.verify.solver.encode import model_value
 
 KINDS = {"division": "partial.division", "sqrt": "partial.sqrt", "asin": "partial.asin",
          "acos": "partial.acos", "missing reading": "partial.missing"}

@@ -15,7 +15,7 @@ import argparse
 import sys
 from typing import Any
 
-from .budget import DEFAULT_BACKSTOP, DEFAULT_RLIMIT
+from baliza.verify.budget import DEFAULT_BACKSTOP, DEFAULT_RLIMIT
 
 #: Default simulations of ``baliza verify``'s closed-loop search (the same as
 #: ``verify.checks.SEARCH_BUDGET``; not imported from there to keep start-up light).
@@ -69,12 +69,11 @@ def add_parser(sub: Any) -> None:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from rules import load
-
-    from .bmc import Options
-    from .checks import run_checks
-    from .cli import UsageError
-    from .report import render
+    from baliza.main import UsageError
+    from baliza.rules import load
+    from baliza.verify.checks import run_checks
+    from baliza.verify.report.formats import render
+    from baliza.verify.solver.bmc import Options
 
     if args.depth < 1 or args.depth > 200:
         raise UsageError("--depth must be between 1 and 200")

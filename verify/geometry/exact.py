@@ -58,7 +58,7 @@ from typing import Any
 
 import z3
 
-from rules.expr import Binary, BoolLit, BoolOp, Call, Compare, Cond, Expr, Name, Num, Unary
+from baliza.rules.expr import Binary, BoolLit, BoolOp, Call, Compare, Cond, Expr, Name, Num, Unary
 
 
 class Unsupported(Exception):

@@ -4,7 +4,7 @@
   (``✓`` proved, ``✗`` violated, ``?`` unknown; ``--ascii``: ``+ x ?``), the
   rule-file location ``file:line:col``, witness traces as tables (step, state,
   inputs, registers, outputs, transition fired) and a summary line.
-* :func:`to_json` -- the stable document described by ``verify/report_schema.json``.
+* :func:`to_json` -- the stable document described by ``verify/report/schema.json``.
 * :func:`to_sarif` -- SARIF 2.1.0: one ``result`` per check, ``ruleId`` = kind,
   ``level`` from severity and verdict, the location as a region of the rule file.
 * :func:`to_junit` -- one ``testcase`` per result; ``failure`` for a violated
@@ -22,7 +22,7 @@ from typing import Any
 from urllib.parse import quote
 from xml.etree import ElementTree as ET
 
-from .results import Report, Result, Verdict
+from baliza.verify.results import Report, Result, Verdict
 
 SCHEMA_ID = "baliza-report/1"
 
@@ -159,7 +159,7 @@ def _clean(v: Any) -> Any:
 
 
 def to_json_data(report: Report) -> dict[str, Any]:
-    """The report as the JSON document of ``verify/report_schema.json``."""
+    """The report as the JSON document of ``verify/report/schema.json``."""
     results = []
     for r in report.results:
         results.append({

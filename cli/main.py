@@ -21,7 +21,7 @@ import sys
 from collections.abc import Sequence
 from typing import TextIO
 
-from rules.errors import RuleError, RuleErrors
+from baliza.rules.errors import RuleError, RuleErrors
 
 EXIT_OK = 0
 EXIT_VIOLATED = 1
@@ -30,11 +30,11 @@ EXIT_UNKNOWN = 3
 
 #: modules that contribute sub-commands, in help order
 COMMAND_MODULES: tuple[str, ...] = (
-    "verify.cli_basic",
-    "verify.cli_check",
-    "verify.cli_sim",
-    "verify.cli_search",
-    "verify.cli_sweep",
+    "baliza.commands.basic",
+    "baliza.commands.check",
+    "baliza.commands.sim",
+    "baliza.commands.search",
+    "baliza.commands.sweep",
 )
 
 

@@ -16,9 +16,8 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 
-from rules.model import OUTPUTS, Table
-
-from .results import Location, Result, Verdict
+from baliza.rules.model import OUTPUTS, Table
+from baliza.verify.results import Location, Result, Verdict
 
 
 def successors(table: Table) -> dict[str, set[str]]:

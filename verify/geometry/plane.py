@@ -11,7 +11,7 @@ Frame of Eq. 5 of the seed paper (see ``docs/geometry.md``): the reference
 Parked cars (same size as the moving car) occupy ``y in [-h - W/2, -h + W/2]``;
 the front car ``x in [x_front, x_front + L]``, the rear car
 ``x in [x_front - p - L, x_front - p]``; the kerb is the half-plane
-``y <= -h - W/2 - kerb_gap``. Under DESIGN.md's reading ``x_front = -b``.
+``y <= -h - W/2 - kerb_gap``. Under the reading of docs/conventions.md ``x_front = -b``.
 
 Two independent float evaluations are provided:
 
@@ -52,7 +52,7 @@ class Layout:
     kerb_gap : float
         Parked cars' right sides to the kerb edge [mm].
     x_front : float
-        x of the front parked car's rear bumper [mm] (``-b`` under DESIGN.md).
+        x of the front parked car's rear bumper [mm] (``-b`` under docs/conventions.md).
     """
 
     W: float

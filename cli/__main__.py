@@ -1,5 +1,5 @@
 import sys
 
-from verify.cli import main
+from baliza.main import main
 
 sys.exit(main())
