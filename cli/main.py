@@ -29,13 +29,12 @@ EXIT_INVALID = 2
 EXIT_UNKNOWN = 3
 
 #: modules that contribute sub-commands, in help order
-COMMAND_MODULES: tuple[str, ...] = (
-    "baliza.commands.basic",
-    "baliza.commands.check",
-    "baliza.commands.sim",
-    "baliza.commands.search",
-    "baliza.commands.sweep",
-)
+COMMAND_MODULES: tuple[str, ...] = tuple(f"baliza.commands.{name}" for name in (
+    "validate", "schema", "tables", "diagram",
+    "check", "verify",
+    "sim", "manual", "drive",
+    "search", "sweep",
+))
 
 
 class UsageError(Exception):

@@ -1,118 +1,25 @@
-"""``baliza check RULES`` and ``baliza verify [RULES]``.
+"""``baliza check RULES``: prove or refute a rule table with z3.
 
-``check`` runs the structural, guard, partial-operation and z3 checks
-(reachability, invariants by k-induction and bounded model checking);
-``verify`` adds the geometry obligations (``verify.geometry``, when present) and
-a short, deterministic closed-loop counterexample search (``--search-budget``
-simulations; a counterexample is a violated error, no counterexample an info
-result: a search is not a proof). Exit codes: 0 all proved, 1 a violated error,
-2 invalid input, 3 inconclusive.
+The structural, guard, partial-operation, output-range and z3 checks
+(reachability, invariants by k-induction and bounded model checking). Exit codes:
+0 all proved, 1 a violated error, 2 invalid input, 3 inconclusive.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Any
 
-from baliza.verify.budget import DEFAULT_BACKSTOP, DEFAULT_RLIMIT
-
-#: Default simulations of ``baliza verify``'s closed-loop search (the same as
-#: ``verify.checks.SEARCH_BUDGET``; not imported from there to keep start-up light).
-SEARCH_BUDGET = 25
-
-
-def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--format", choices=("text", "json", "sarif", "junit"), default="text")
-    p.add_argument("--depth", type=int, default=10, metavar="K",
-                   help="bound of the bounded model checking, in ticks (default 10)")
-    p.add_argument("--induction", type=int, default=3, metavar="K",
-                   help="largest k tried for k-induction (default 3)")
-    p.add_argument("--rlimit", type=int, default=DEFAULT_RLIMIT, metavar="N",
-                   help="budget of one solver query in z3 resource units: deterministic, "
-                   f"the same verdicts under any machine load (default {DEFAULT_RLIMIT:,}; "
-                   "0 = unlimited)")
-    p.add_argument("--timeout", type=float, default=DEFAULT_BACKSTOP, metavar="S",
-                   help="wall-clock backstop of one solver query in seconds; an answer cut "
-                   f"by it is unknown and machine-dependent (default {DEFAULT_BACKSTOP:g})")
-    p.add_argument("--output", "-o", metavar="FILE", help="write the report to FILE")
-    p.add_argument("--max-step", action="store_true",
-                   help="assume inputs change by at most their max_step per tick")
-    p.add_argument("--odometer", metavar="INPUT",
-                   help="assume INPUT moves with the sign of the commanded speed")
-    p.add_argument("--no-missing", action="store_true",
-                   help="do not model missing readings (shorter witnesses, fewer behaviours)")
-    p.add_argument("--verbose", "-v", action="store_true",
-                   help="text: show every result and every witness")
-    p.add_argument("--ascii", action="store_true", help="text: ASCII symbols only")
+from baliza.commands._judging import add_solver_options, run_checks_command
 
 
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("check", help="prove or refute a rule table (z3: structure, guards, "
                        "partial operations, reachability, invariants)")
     p.add_argument("rules", metavar="RULES", help="rule file path or bundled table name")
-    _common(p)
+    add_solver_options(p)
     p.set_defaults(func=cmd_check, geometry=False, search_budget=0, search_seed=0)
-    p = sub.add_parser("verify", help="every check + geometry (Eq. 1/5) + closed-loop search")
-    p.add_argument("rules", metavar="RULES", nargs="?", default="paper",
-                   help="rule file path or bundled table name (default: paper)")
-    _common(p)
-    p.add_argument("--search-budget", type=int, default=SEARCH_BUDGET, metavar="N",
-                   help="simulations of the closed-loop counterexample search (hypothesis "
-                   "method, space 'paper', every property; as many again shrinking a "
-                   f"counterexample; default {SEARCH_BUDGET}; 0 = no search). Deterministic. "
-                   "A counterexample fails the run; none found is reported as info, "
-                   "never as proved")
-    p.add_argument("--search-seed", type=int, default=0, metavar="SEED",
-                   help="seed of that search (default 0)")
-    p.set_defaults(func=cmd_check, geometry=True)
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from baliza.main import UsageError
-    from baliza.rules import load
-    from baliza.verify.checks import run_checks
-    from baliza.verify.report.formats import render
-    from baliza.verify.solver.bmc import Options
-
-    if args.depth < 1 or args.depth > 200:
-        raise UsageError("--depth must be between 1 and 200")
-    if args.timeout <= 0:
-        raise UsageError("--timeout must be positive")
-    if args.rlimit < 0:
-        raise UsageError("--rlimit must be >= 0")
-    if args.induction < 1:
-        raise UsageError("--induction must be at least 1")
-    if args.search_budget < 0:
-        raise UsageError("--search-budget must be >= 0")
-    table = load(args.rules)
-    if args.odometer and args.odometer not in {i.name for i in table.inputs}:
-        raise UsageError(f"--odometer: no input named '{args.odometer}'")
-    opts = Options(depth=args.depth, induction=args.induction, timeout=args.timeout,
-                   rlimit=args.rlimit,
-                   missing=not args.no_missing, max_step=args.max_step,
-                   odometer=args.odometer)
-    report = run_checks(table, opts, geometry=args.geometry,
-                        closed_loop=args.geometry and args.search_budget > 0,
-                        rules=args.rules, search_budget=args.search_budget,
-                        search_seed=args.search_seed)
-    kw: dict[str, Any] = {}
-    if args.format == "text":
-        enc = getattr(sys.stdout, "encoding", None) or "ascii"
-        try:
-            "✓✗→—".encode(enc)
-            ascii_only = args.ascii
-        except (UnicodeEncodeError, LookupError):
-            ascii_only = True
-        kw = {"verbose": args.verbose, "ascii_only": ascii_only or bool(args.output and
-                                                                       args.ascii)}
-    text = render(report, args.format, **kw)
-    if args.output:
-        try:
-            with open(args.output, "w", encoding="utf-8") as fh:
-                fh.write(text)
-        except OSError as exc:
-            raise UsageError(f"cannot write {args.output}: {exc}") from None
-    else:
-        sys.stdout.write(text)
-    return report.exit_code
+    return run_checks_command(args)

@@ -1,14 +1,11 @@
-"""``baliza sim`` (a table in the closed loop) and ``baliza manual`` (the paper's manual mode)."""
+"""``baliza sim RULES``: run a rule table by the reference engine in the closed-loop simulator."""
 
 from __future__ import annotations
 
 import argparse
-import json
-import math
-import sys
 from typing import Any
 
-EXIT_OK, EXIT_INVALID = 0, 2
+from baliza.commands._closedloop import add_world_options, run_and_report
 
 
 def add_parser(sub: Any) -> None:
@@ -19,124 +16,9 @@ def add_parser(sub: Any) -> None:
         "(d, p) or a scenario file. Exit 0 whatever the outcome; 2 on invalid input.",
     )
     p.add_argument("rules", metavar="RULES", help="rule file or bundled table name")
-    _world_args(p)
+    add_world_options(p)
     p.add_argument("--json", action="store_true", help="print the outcome as JSON")
     p.set_defaults(func=cmd_sim)
-
-    p = sub.add_parser(
-        "manual",
-        help="replay a (time, speed, steer) command file through the simulator",
-        description="The paper's manual mode: CSV rows 'time_s,speed_mm_s,steer_rad' "
-        "(steer may be written '10 deg') drive the vehicle; the last command holds.",
-    )
-    p.add_argument("commands", metavar="COMMANDS.csv")
-    _world_args(p)
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_manual)
-
-    p = sub.add_parser(
-        "drive",
-        help="drive the simulated car from the keyboard (interactive manual mode)",
-        description="The paper's manual mode, live in the terminal: arrows or w/a/s/d change "
-        "speed and steering, space stops, p declares the car parked, q quits. The outcome is "
-        "printed at the end like 'baliza sim'.",
-    )
-    _world_args(p)
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_drive)
-
-
-def _world_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--d", type=float, default=None, help="lateral distance to the parked row [mm]")
-    p.add_argument("--p", type=float, default=None, help="gap length between parked cars [mm]")
-    p.add_argument("--scenario", metavar="FILE", help="scenario file instead of the paper layout")
-    p.add_argument("--noise", action="store_true", help="sensor noise on (default off)")
-    p.add_argument("--seed", type=int, default=0, help="seed of all randomness (default 0)")
-    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
-                   help="inject a sensor fault, e.g. 'SF1:dropout@2-3.5' (repeatable)")
-    p.add_argument("--world", action="append", default=[], metavar="KEY=VALUE",
-                   help="paper-layout option: kerb_gap, start_offset, rear_misalign=DY,DPHI, "
-                   "front_misalign=DY,DPHI, start_lateral [mm], start_heading [rad]")
-    p.add_argument("--dt", type=float, default=0.02, help="simulator step [s]")
-    p.add_argument("--t-max", type=float, default=120.0, help="time limit [s]")
-    p.add_argument("--plot", metavar="FILE", help="trajectory figure (.png or .svg)")
-    p.add_argument("--sensors-plot", metavar="FILE", help="sensor time-series figure")
-
-
-def _check_numbers(args: argparse.Namespace) -> None:
-    from baliza.main import UsageError
-
-    for name in ("d", "p", "dt", "t_max"):
-        v = getattr(args, name)
-        if v is not None and not math.isfinite(v):
-            raise UsageError(f"--{name.replace('_', '-')} must be a finite number")
-    if args.dt <= 0 or args.t_max <= 0:
-        raise UsageError("--dt and --t-max must be positive")
-    if args.scenario is None and (args.d is None or args.p is None):
-        raise UsageError("give --d and --p (the paper layout) or --scenario FILE")
-    if args.scenario is None and (args.d < -100 or args.p <= 0):
-        raise UsageError("--p must be positive and --d above -100 mm")
-
-
-def _world(args: argparse.Namespace, table: Any) -> Any:
-    from baliza.main import UsageError
-    from baliza.sim import load_scenario
-    from baliza.verify.closedloop.world import (
-        Scenario,
-        paper_world,
-        parse_world_options,
-        vehicle_of,
-    )
-
-    try:
-        extra = parse_world_options(args.world)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    if args.scenario:
-        return load_scenario(args.scenario), None
-    sc = Scenario(args.d, args.p, noise=args.noise, seed=args.seed, faults=tuple(args.fault),
-                  world=extra, dt=args.dt, t_max=args.t_max)
-    try:
-        return paper_world(sc, vehicle_of(table) if table is not None else None), sc
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-
-
-def _run(args: argparse.Namespace, controller: Any, table: Any) -> int:
-    from baliza.main import UsageError
-    from baliza.sim import FaultSpecError, ScenarioError, run
-    from baliza.verify.closedloop.world import table_acceptance, vehicle_of
-
-    _check_numbers(args)
-    try:
-        world, sc = _world(args, table)
-        outcome = run(
-            controller, world,
-            vehicle=vehicle_of(table) if table is not None else None,
-            dt=args.dt, t_max=args.t_max, noise=args.noise, seed=args.seed,
-            faults=list(args.fault) or None,
-            acceptance=table_acceptance(table) if table is not None else None,
-        )
-    except (ScenarioError, FaultSpecError) as exc:
-        print(str(exc), file=sys.stderr)
-        return EXIT_INVALID
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    data = outcome.to_json()
-    if sc is not None and table is not None:
-        data["replay"] = sc.replay_command(args.rules)
-    if args.plot or args.sensors_plot:
-        from baliza.sim import plot
-
-        if args.plot:
-            plot.plot_trajectory(outcome, world, args.plot)
-        if args.sensors_plot:
-            plot.plot_sensors(outcome, args.sensors_plot)
-    if args.json:
-        print(json.dumps(data, indent=2))
-    else:
-        print(format_outcome(data, outcome))
-    return EXIT_OK
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
@@ -144,75 +26,4 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from baliza.rules import load
 
     table = load(args.rules)
-    return _run(args, TableController(table), table)
-
-
-def cmd_manual(args: argparse.Namespace) -> int:
-    from baliza.sim import ScenarioError, ScriptedController, load_commands
-
-    try:
-        rows = load_commands(args.commands)
-    except (ScenarioError, OSError, ValueError) as exc:
-        print(f"{args.commands}: error: {exc}", file=sys.stderr)
-        return EXIT_INVALID
-    return _run(args, ScriptedController(rows), None)
-
-
-def cmd_drive(args: argparse.Namespace) -> int:
-    from baliza.main import UsageError
-    from baliza.sim import ScenarioError
-    from baliza.sim.keyboard import drive_interactive
-
-    if not (sys.stdin.isatty() and sys.stdout.isatty()):
-        raise UsageError("baliza drive needs a terminal; use 'baliza manual FILE.csv' to replay "
-                         "commands")
-    _check_numbers(args)
-    try:
-        world, _ = _world(args, None)
-    except ScenarioError as exc:
-        print(str(exc), file=sys.stderr)
-        return EXIT_INVALID
-    outcome = drive_interactive(world, dt=args.dt, noise=args.noise, seed=args.seed,
-                                faults=list(args.fault) or None)
-    data = outcome.to_json()
-    print(json.dumps(data, indent=2) if args.json else format_outcome(data, outcome))
-    return EXIT_OK
-
-
-def _fmt(v: Any, unit: str = "") -> str:
-    if v is None:
-        return "n/a"
-    return f"{v:.1f}{unit}" if isinstance(v, float) else f"{v}{unit}"
-
-
-def format_outcome(data: dict[str, Any], outcome: Any) -> str:
-    """A few readable lines about a run."""
-    lines = [f"outcome: {data['outcome']}  (t = {_fmt(data['time_s'], ' s')})"]
-    lines.append("states:  " + " -> ".join(data["states"]))
-    trace = getattr(outcome, "trace", None)
-    fired = ([(float(t), tid) for t, tid in zip(trace.t, trace.transition, strict=True) if tid]
-             if trace is not None else [])
-    if fired:
-        lines.append("fired:   " + ", ".join(f"{tid} @ {t:.2f} s" for t, tid in fired))
-    col = data.get("collision")
-    if col:
-        lines.append(f"collision with {col['obstacle']} at ({_fmt(col['point_mm'][0])}, "
-                     f"{_fmt(col['point_mm'][1])}) mm, t = {_fmt(col['time_s'], ' s')}, "
-                     f"in state {col['state']} after {col['last_transition']}")
-    if data.get("error"):
-        lines.append(f"controller error: {data['error']}")
-    f = data["final"]
-    lines.append(f"final:   heading {_fmt(f['heading_deg'], ' deg')}, lateral "
-                 f"{_fmt(f['lateral_mm'], ' mm')}, front gap {_fmt(f['gap_front_mm'], ' mm')}, "
-                 f"rear gap {_fmt(f['gap_rear_mm'], ' mm')}, "
-                 f"centring {_fmt(f['centring_mm'], ' mm')}")
-    clear = data.get("min_clearance_mm") or {}
-    if clear:
-        lines.append("clearance: " + ", ".join(f"{k} {_fmt(v, ' mm')}" for k, v in clear.items()))
-    acc = data.get("acceptance")
-    if acc and acc.get("criteria"):
-        marks = ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in acc["criteria"].items())
-        lines.append(f"acceptance: {'passed' if acc['passed'] else 'NOT passed'} ({marks})")
-    if data.get("replay"):
-        lines.append(f"replay:  {data['replay']}")
-    return "\n".join(lines)
+    return run_and_report(args, TableController(table), table)

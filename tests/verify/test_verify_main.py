@@ -96,3 +96,11 @@ def test_search_is_deterministic_and_can_be_disabled() -> None:
 def test_search_options_validated(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["verify", "paper", "--search-budget", "-1"]) == 2
     assert "--search-budget" in capsys.readouterr().err
+
+
+def test_cli_default_budget_is_the_library_default() -> None:
+    """``baliza verify --search-budget`` defaults to the library's budget (kept as a
+    literal in the command module so that parsing the command line stays light)."""
+    from baliza.commands.verify import SEARCH_BUDGET as CLI_BUDGET
+
+    assert CLI_BUDGET == SEARCH_BUDGET
