@@ -38,7 +38,8 @@ from baliza.rules import load  # noqa: E402
 from baliza.sim.batch import BatchWorld  # noqa: E402
 from baliza.sim.vehicle import VehicleParams, step_arc_np  # noqa: E402
 from baliza.verify.closedloop.world import Scenario, build_world, simulate, vehicle_of  # noqa: E402
-from baliza.verify.sweep.grid import SweepSpec, default_ranges, linspace, simulate_batch, sweep  # noqa: E402
+from baliza.verify.sweep.batch import simulate_batch  # noqa: E402
+from baliza.verify.sweep.grid import SweepSpec, default_ranges, linspace, sweep  # noqa: E402
 
 T = TypeVar("T")
 

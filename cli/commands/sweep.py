@@ -78,7 +78,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from baliza.main import UsageError
     from baliza.rules import load
     from baliza.verify.closedloop.world import parse_world_options
-    from baliza.verify.sweep.grid import SweepSpec, default_ranges, linspace, plot_map, sweep
+    from baliza.verify.sweep.grid import SweepSpec, default_ranges, linspace, sweep
+    from baliza.verify.sweep.plot import plot_map
 
     table = load(args.rules)
     (d_lo, d_hi, n_d), (p_lo, p_hi, n_p) = default_ranges(table)

@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 
 from baliza.rules import load
 from baliza.verify.closedloop.world import Scenario, simulate
-from baliza.verify.sweep.grid import simulate_batch
+from baliza.verify.sweep.batch import simulate_batch
 
 W, L = 260.0, 480.0
 POSE_TOL = 1e-6

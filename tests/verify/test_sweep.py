@@ -12,8 +12,8 @@ import pytest
 
 from baliza.main import main
 from baliza.rules import load
+from baliza.verify.sweep.batch import CLASSES
 from baliza.verify.sweep.grid import (
-    CLASSES,
     Progress,
     SweepSpec,
     csv_columns,

@@ -1,26 +1,12 @@
-"""Batch closed-loop runs of a table, and the (d, p) sweep of the paper's Fig. 9.
+"""The (d, p) sweep of the paper's Fig. 9.
 
-:func:`simulate_batch` is :func:`verify.closedloop.simulate` for many
-scenarios at once: the table compiled by :class:`fsm.batch.KernelController`,
-the worlds built by :func:`verify.closedloop.build_world` exactly as the
-reference builds them, the lanes stepped by :func:`sim.batch.run_batch`. Its
-noise-free lanes fire the same transitions at the same ticks and end with the
-same outcome as the reference, with final poses equal to ~1e-9 mm; noisy
-lanes draw the same random numbers as the reference run with the same seed
-(see :mod:`sim.batch`). Scenarios with faults are run by the reference.
-
-:func:`sweep` runs a (d, p) grid, optionally several seeds per cell, in
-chunks of lanes on local worker processes or a Dask cluster, appending each
-finished chunk to a CSV (so ``--resume`` loses nothing) and classifying every
-run:
-
-``parked-ok``      parked and every acceptance criterion of the table holds
-``parked-short``   parked, but some acceptance criterion fails
-``refused``        the controller never started (or gave up) and drove past the end of road
-``collision``      the body touched an obstacle
-``timeout``        time limit reached
-``error``          the controller failed (controller_error)
+:func:`sweep` runs a (d, p) grid, optionally several seeds per cell, in chunks of
+lanes (:func:`baliza.verify.sweep.batch.simulate_batch`) on local worker processes
+or a Dask cluster (:mod:`baliza.verify.sweep.executors`), appending each finished
+chunk to a CSV (so ``--resume`` loses nothing) and classifying every run into one
+of :data:`baliza.verify.sweep.batch.CLASSES`.
 """
+
 
 from __future__ import annotations
 
@@ -30,32 +16,17 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
 
-from baliza.fsm.batch import KernelController, visited_states
-from baliza.rules.evaluate import compile_numpy
-from baliza.rules.model import METRICS, Table
-from baliza.sim import AcceptanceResult, Collision, FinalMetrics, Outcome, Pose
-from baliza.sim.batch import (
-    COLLISION,
-    CONTROLLER_ERROR,
-    KIND_NAMES,
-    PARKED,
-    BatchResult,
-    empty_result,
-    run_batch,
-)
-from baliza.verify.closedloop.world import Scenario, build_world, simulate, vehicle_of
+from baliza.rules.model import Table
+from baliza.verify.closedloop.world import Scenario
+from baliza.verify.sweep.batch import CLASSES, simulate_batch
 
 FloatArray = NDArray[np.float64]
-
-#: Outcome classes of a sweep cell, in legend order.
-CLASSES: tuple[str, ...] = ("parked-ok", "parked-short", "refused", "collision", "timeout",
-                            "error")
 
 #: Metrics written to the sweep CSV (from the final pose), with units.
 CSV_METRICS: tuple[tuple[str, str], ...] = (
@@ -68,173 +39,6 @@ CSV_METRICS: tuple[tuple[str, str], ...] = (
     ("time_s", "s"),
 )
 
-
-# ------------------------------------------------------------------ acceptance
-def acceptance_lanes(table: Table, res: BatchResult) -> tuple[NDArray[np.bool_],
-                                                              dict[str, NDArray[np.bool_]]]:
-    """The table's acceptance criteria over all lanes (vectorised ``table_acceptance``).
-
-    A criterion reading a NaN metric fails, as in
-    :func:`verify.closedloop.table_acceptance`.
-
-    Returns
-    -------
-    passed : ndarray of bool
-        ``parked`` and every criterion holds.
-    criteria : dict of str to ndarray of bool
-    """
-    env: dict[str, Any] = dict(table.constants)
-    for name in METRICS:
-        env[name] = np.asarray(getattr(res, name), dtype=float)
-    n = res.n
-    crit: dict[str, NDArray[np.bool_]] = {}
-    with np.errstate(all="ignore"):
-        for c in table.acceptance:
-            reads = c.expr.names() & set(METRICS)
-            nan = np.zeros(n, dtype=bool)
-            for r in reads:
-                nan |= np.isnan(env[r])
-            val = np.broadcast_to(np.asarray(compile_numpy(c.expr)(env), dtype=bool), (n,))
-            crit[c.id] = val & ~nan
-    passed = res.kind == PARKED
-    for v in crit.values():
-        passed = passed & v
-    return np.asarray(passed, dtype=bool), crit
-
-
-# ------------------------------------------------------------------ batch runs
-@dataclass
-class BatchRun:
-    """Results of :func:`simulate_batch`, one lane per scenario (in order).
-
-    Attributes
-    ----------
-    table : Table
-    scenarios : tuple of Scenario
-    result : BatchResult
-        Per-lane arrays (kinds, final poses, metrics, clearances).
-    fired : list of list of (int, str)
-        Per lane, ``(tick, transition id)`` of every fired transition.
-    states : list of tuple of str
-        Per lane, the states visited (repeats collapsed), as ``Outcome.states``.
-    passed : ndarray of bool
-        Acceptance verdict per lane; ``criteria`` per criterion.
-    obstacle_names : list of tuple of str
-        Per lane, the obstacle names (index of ``min_clearance`` columns).
-    reference : dict of int to Outcome
-        Lanes run by the reference (scenarios with faults).
-    """
-
-    table: Table
-    scenarios: tuple[Scenario, ...]
-    result: BatchResult
-    fired: list[list[tuple[int, str]]]
-    states: list[tuple[str, ...]]
-    passed: NDArray[np.bool_]
-    criteria: dict[str, NDArray[np.bool_]]
-    obstacle_names: list[tuple[str, ...]]
-    reference: dict[int, Outcome] = field(default_factory=dict)
-
-    def kind(self, i: int) -> str:
-        """Outcome kind of lane ``i`` (:data:`sim.loop.OUTCOME_KINDS`)."""
-        if i in self.reference:
-            return self.reference[i].kind
-        return KIND_NAMES[int(self.result.kind[i])]
-
-    def outcome_class(self, i: int) -> str:
-        """Sweep class of lane ``i`` (one of :data:`CLASSES`)."""
-        kind = self.kind(i)
-        if kind == "parked":
-            ok = self.reference[i].acceptance.passed if i in self.reference \
-                else bool(self.passed[i])
-            return "parked-ok" if ok else "parked-short"
-        return {"controller_error": "error"}.get(kind, kind)
-
-    def outcome(self, i: int) -> Outcome:
-        """Lane ``i`` as a :class:`sim.Outcome` (no trace), comparable with the reference."""
-        if i in self.reference:
-            return self.reference[i]
-        r = self.result
-        names = self.obstacle_names[i]
-        pose = Pose(float(r.x[i]), float(r.y[i]), float(r.phi[i]))
-        clear = {nm: float(r.min_clearance[i, j]) for j, nm in enumerate(names)}
-        kind = KIND_NAMES[int(r.kind[i])]
-        metrics = FinalMetrics(
-            outcome=kind, pose=pose, heading_error=float(r.heading_error[i]),
-            lateral_offset=float(r.lateral_offset[i]), gap_front=float(r.gap_front[i]),
-            gap_rear=float(r.gap_rear[i]), centring_error=float(r.centring_error[i]),
-            time_s=float(r.time_s[i]), maneuver_time_s=float(r.maneuver_time_s[i]),
-            min_clearance=clear)
-        tr_ids = tuple(t.id for t in self.table.transitions)
-        st_names = tuple(s.name for s in self.table.states)
-        last = None if r.last_fired[i] < 0 else tr_ids[int(r.last_fired[i])]
-        collision = None
-        if r.kind[i] == COLLISION:
-            cl = None if r.collision_last[i] < 0 else tr_ids[int(r.collision_last[i])]
-            collision = Collision(names[int(r.contact_obstacle[i])],
-                                  (float(r.contact_point[i, 0]), float(r.contact_point[i, 1])),
-                                  float(r.time_s[i]), pose, st_names[int(r.collision_state[i])],
-                                  cl)
-        error = None
-        if r.kind[i] == CONTROLLER_ERROR:
-            error = "ControllerError: batch kernel"
-        return Outcome(
-            kind=kind, time_s=float(r.time_s[i]), final_pose=pose, metrics=metrics,
-            acceptance=AcceptanceResult(bool(self.passed[i]),
-                                        {k: bool(v[i]) for k, v in self.criteria.items()}),
-            states=self.states[i], state=st_names[int(r.state[i])], last_transition=last,
-            collision=collision, error=error, seed=self.scenarios[i].seed, trace=None)
-
-
-def simulate_batch(table: Table, scenarios: Sequence[Scenario], *,
-                   track_clearance: bool = True) -> BatchRun:
-    """Run ``table`` on every scenario with the batch kernel (see the module docstring).
-
-    Scenarios are grouped by ``(noise, dt)``; each group is one
-    :func:`sim.batch.run_batch` call. Scenarios with faults are run by
-    :func:`verify.closedloop.simulate`. ``track_clearance=False`` skips the
-    exact minimum-clearance bookkeeping (see :func:`sim.batch.run_batch`).
-    """
-    scs = tuple(scenarios)
-    n = len(scs)
-    veh = vehicle_of(table)
-    kernel_ids = tuple(t.id for t in table.transitions)
-    reference: dict[int, Outcome] = {}
-    groups: dict[tuple[bool, float], list[int]] = {}
-    for i, sc in enumerate(scs):
-        if sc.faults:
-            reference[i] = simulate(table, sc, record=False)
-        else:
-            groups.setdefault((bool(sc.noise), float(sc.dt)), []).append(i)
-    worlds = [None if i in reference else build_world(table, sc) for i, sc in enumerate(scs)]
-    k_obs = max([len(w.obstacles) for w in worlds if w is not None] + [1])
-    res = empty_result(n, k_obs)
-    for arr in ("heading_error", "lateral_offset", "gap_front", "gap_rear", "centring_error"):
-        setattr(res, arr, np.full(n, np.nan))
-    fired: list[list[tuple[int, str]]] = [[] for _ in range(n)]
-    states: list[tuple[str, ...]] = [() for _ in range(n)]
-    for (noise, dt), idx in groups.items():
-        kc = KernelController(table)
-        sub = run_batch(kc, [w for i in idx if (w := worlds[i]) is not None], vehicle=veh, dt=dt,
-                        t_max=[scs[i].t_max for i in idx], noise=noise,
-                        seeds=[scs[i].seed for i in idx], track_clearance=track_clearance)
-        rec = kc.record()
-        ia = np.asarray(idx)
-        for name in ("kind", "time_s", "x", "y", "phi", "state", "last_fired", "first_change_t",
-                     "ticks", "contact_obstacle", "collision_state", "collision_last",
-                     "heading_error", "lateral_offset", "gap_front", "gap_rear",
-                     "centring_error"):
-            getattr(res, name)[ia] = getattr(sub, name)
-        res.contact_point[ia] = sub.contact_point
-        res.min_clearance[ia, : sub.min_clearance.shape[1]] = sub.min_clearance
-        res.reference_checks += sub.reference_checks
-        for j, i in enumerate(idx):
-            lane_rec = rec.get(j, [])
-            fired[i] = [(tick, kernel_ids[c]) for tick, c in lane_rec]
-            states[i] = visited_states(kc.kernel, lane_rec)
-    passed, criteria = acceptance_lanes(table, res)
-    names = [w.names if w is not None else () for w in worlds]
-    return BatchRun(table, scs, res, fired, states, passed, criteria, names, reference)
 
 
 # ------------------------------------------------------------------ the sweep
@@ -547,80 +351,4 @@ def sweep(
     ordered = [done_rows[_key(*c)] for c in spec.cells() if _key(*c) in done_rows]
     return SweepResult(spec, ordered, len(cells), time.perf_counter() - t0)
 
-
-# ------------------------------------------------------------------ the map
-def plot_map(result: SweepResult, path: str | os.PathLike[str], table: Table,
-             boundary: bool = True) -> dict[str, Any]:
-    """Draw the (d, p) outcome map like the paper's Fig. 9, with the verifier's boundary.
-
-    p runs along x, d along y; every cell is coloured by its outcome class.
-    When :func:`verify.geometry.feasibility_boundary` is available, its
-    p*(d) is drawn over the map (a note in the legend otherwise); p_min
-    (Eq. 1) and p_min + 110 mm (section 5) are marked.
-
-    Returns
-    -------
-    dict
-        ``{"boundary": ndarray or None, "note": str}``: the verifier's p*(d)
-        [mm] at the d values where it was computed (NaN elsewhere).
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.colors import BoundaryNorm, ListedColormap
-    from matplotlib.patches import Patch
-
-    spec = result.spec
-    g = result.grid().astype(float)
-    g[g < 0] = np.nan
-    colours = ["#1a9850", "#a6d96a", "#bdbdbd", "#d73027", "#fdae61", "#7b3294"]
-    cmap = ListedColormap(colours)
-    norm = BoundaryNorm(np.arange(-0.5, len(CLASSES) + 0.5), cmap.N)
-    ps = np.asarray(spec.p_values)
-    ds = np.asarray(spec.d_values)
-    fig, ax = plt.subplots(figsize=(8.0, 5.0))
-    ax.pcolormesh(_edges(ps), _edges(ds), g, cmap=cmap, norm=norm, shading="flat")
-    handles: list[Any] = [Patch(color=colours[i], label=c) for i, c in enumerate(CLASSES)
-                          if np.any(g == i)]
-    p_min = float(table.constants.get("p_min", math.nan))
-    drawn = None
-    note = ""
-    if boundary:
-        try:
-            from baliza.verify.geometry.proofs import feasibility_boundary
-
-            # the verifier is exact but not cheap: at most 14 d values, joined by a line
-            pick = np.unique(np.linspace(0, ds.size - 1, min(ds.size, 14)).round().astype(int))
-            b = feasibility_boundary(table, ds[pick])
-            drawn = np.full(ds.size, np.nan)
-            drawn[pick] = np.asarray(b.p_star, dtype=float)
-            (line,) = ax.plot(drawn[pick], ds[pick], color="black", lw=2.0, marker=".",
-                              label="verifier p*(d)")
-            handles.append(line)
-        except Exception as exc:  # noqa: BLE001 - the map is still useful without it
-            note = f"verifier boundary not drawn ({type(exc).__name__})"
-            handles.append(Patch(color="white", label=note))
-    if math.isfinite(p_min):
-        handles.append(ax.axvline(p_min, color="tab:blue", ls=":", label="p_min (Eq. 1)"))
-        handles.append(ax.axvline(p_min + 110.0, color="tab:blue", ls="--",
-                                  label="p_min + 110 mm (paper)"))
-    ax.set_xlabel("p, gap length [mm]")
-    ax.set_ylabel("d, lateral distance [mm]")
-    noise = "noise" if spec.noise else "noise-free"
-    ax.set_title(f"{table.id}: outcome over (d, p), {spec.seeds} run(s) per cell, {noise}")
-    ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.9)
-    ax.set_xlim(_edges(ps)[0], _edges(ps)[-1])
-    ax.set_ylim(_edges(ds)[0], _edges(ds)[-1])
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return {"boundary": drawn, "note": note}
-
-
-def _edges(v: FloatArray) -> FloatArray:
-    if v.size == 1:
-        return np.array([v[0] - 0.5, v[0] + 0.5])
-    mid = (v[1:] + v[:-1]) / 2
-    return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
 
