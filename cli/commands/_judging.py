@@ -41,7 +41,7 @@ def run_checks_command(args: argparse.Namespace) -> int:
     from baliza.main import UsageError
     from baliza.rules import load
     from baliza.verify.checks import run_checks
-    from baliza.verify.report.formats import render
+    from baliza.verify.report import render
     from baliza.verify.solver.bmc import Options
 
     if args.depth < 1 or args.depth > 200:

@@ -9,7 +9,8 @@ from xml.etree import ElementTree as ET
 
 import jsonschema
 
-from baliza.verify.report import formats as rep
+from baliza.verify import report as rep
+from baliza.verify.report import sarif
 from baliza.verify.results import Report
 
 
@@ -108,5 +109,5 @@ def test_sarif_relative_uris_resolve_from_the_root(paper_report: Report) -> None
         assert art["uriBaseId"] == rep.SRCROOT
         assert (root / art["uri"]).is_file()
     assert (Path.cwd() / "rules/tables/paper.yaml").samefile(root / "rules/tables/paper.yaml")
-    assert rep._artifact("/abs/dir/a b.yaml") == {"uri": "file:///abs/dir/a%20b.yaml"}
-    assert rep._artifact("<variant>")["uri"] == "%3Cvariant%3E"
+    assert sarif._artifact("/abs/dir/a b.yaml") == {"uri": "file:///abs/dir/a%20b.yaml"}
+    assert sarif._artifact("<variant>")["uri"] == "%3Cvariant%3E"

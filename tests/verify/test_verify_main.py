@@ -21,7 +21,7 @@ from baliza.main import main
 from baliza.rules import load
 from baliza.verify import checks
 from baliza.verify.checks import SEARCH_BUDGET, closed_loop_results
-from baliza.verify.report.formats import to_junit, to_text
+from baliza.verify.report import to_junit, to_text
 from baliza.verify.results import Report, Verdict
 
 
