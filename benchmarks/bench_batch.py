@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import TypeVar
 
 import numpy as np
+from calibrate import calibration_line
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -112,6 +113,7 @@ def main() -> int:
     table = load(args.table)
     veh = vehicle_of(table)
 
+    print(calibration_line())
     print(f"table {args.table}; numpy {np.__version__}")
     # 1. per maneuver ------------------------------------------------------------
     ref_scs = scenarios(args.table, args.ref, args.seed)

@@ -14,12 +14,15 @@ import sys
 import time
 from pathlib import Path
 
+from calibrate import calibration_line
+
 
 def main() -> int:
     runs = int(sys.argv[1]) if len(sys.argv) > 1 else 5
     table = sys.argv[2] if len(sys.argv) > 2 else "paper"
     cmd = [sys.executable, "-m", "baliza", "check", table, "--format", "json"]
     root = Path(__file__).resolve().parent.parent
+    print(calibration_line())
     times, cpus = [], []
     for i in range(runs):
         r0 = resource.getrusage(resource.RUSAGE_CHILDREN)

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import z3
+from calibrate import calibration_line
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -61,6 +62,7 @@ def main() -> int:
     from baliza.verify.checks import run_checks
     from baliza.verify.solver.bmc import Options
 
+    print(calibration_line())
     kw: dict[str, Any] = {}
     if RLIMIT:
         kw["rlimit"] = RLIMIT

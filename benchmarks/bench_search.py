@@ -20,6 +20,8 @@ import sys
 import time
 from pathlib import Path
 
+from calibrate import calibration_line
+
 ROOT = Path(__file__).resolve().parents[1]
 
 from baliza.rules import load  # noqa: E402
@@ -68,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--method", action="append", choices=METHODS, default=None)
     args = ap.parse_args(argv)
     methods = tuple(args.method) if args.method else METHODS
+    print(calibration_line())
     rows = run(args.seeds, args.budget, methods)
     print(f"\nsimulations to the first counterexample (median over {args.seeds} seeds, "
           f"budget {args.budget}; space: paper d x p, no shrinking)\n")
