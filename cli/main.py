@@ -6,6 +6,7 @@ Exit codes (documented in the README):
 1  a property is violated (a counterexample or witness was found)
 2  invalid input (bad rule file, bad option)
 3  inconclusive (some result is unknown: solver timeout, abstraction)
+4  internal error: baliza itself failed (a bug to report, never a verdict on the table)
 
 Each sub-command lives in its own module exposing ``add_parser(subparsers)``;
 heavy imports (z3, matplotlib, shapely) happen inside the command functions so
@@ -27,6 +28,10 @@ EXIT_OK = 0
 EXIT_VIOLATED = 1
 EXIT_INVALID = 2
 EXIT_UNKNOWN = 3
+EXIT_INTERNAL = 4
+
+#: set to 1 to print the Python traceback of an internal error
+TRACEBACK_ENV = "BALIZA_TRACEBACK"
 
 #: modules that contribute sub-commands, in help order
 COMMAND_MODULES: tuple[str, ...] = tuple(f"baliza.commands.{name}" for name in (
@@ -53,7 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="baliza",
         description="Formal rule engine and verification suite for rule-based parking "
         "controllers.",
-        epilog="exit codes: 0 ok/proved, 1 violated, 2 invalid input, 3 inconclusive",
+        epilog="exit codes: 0 ok/proved, 1 violated, 2 invalid input, 3 inconclusive, "
+        "4 internal error",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
@@ -85,6 +91,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INVALID
     except BrokenPipeError:
         return EXIT_OK
+    except KeyboardInterrupt:
+        print(f"baliza {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a crash of baliza is never a verdict on the table
+        return internal_error(args.command, exc)
+
+
+def internal_error(command: str | None, exc: BaseException) -> int:
+    """Report a failure of baliza itself on one line (the traceback with
+    ``BALIZA_TRACEBACK=1``) and return :data:`EXIT_INTERNAL`.
+
+    CI reads exit 1 as "the table is wrong": a crash must never look like that.
+    """
+    import os
+    import traceback
+
+    where = ""
+    tb = traceback.extract_tb(exc.__traceback__)
+    if tb:
+        last = tb[-1]
+        where = f" at {os.path.basename(last.filename)}:{last.lineno}"
+    print(f"baliza {command or ''}: internal error: {type(exc).__name__}: {exc}{where} "
+          f"(a bug in baliza, not a verdict on the table; set {TRACEBACK_ENV}=1 for the "
+          "traceback)", file=sys.stderr)
+    if os.environ.get(TRACEBACK_ENV):
+        traceback.print_exception(exc, file=sys.stderr)
+    return EXIT_INTERNAL
 
 
 def dump_json(data: object) -> None:

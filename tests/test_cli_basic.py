@@ -141,3 +141,22 @@ def test_dot_parses(paper: Table, capsys: pytest.CaptureFixture[str]) -> None:
     assert len(nodes) == len(paper.states)
     assert '__start -> "SEARCH";' in stmts
     assert '"PARKED" [label="PARKED\\nspeed = 0\\nsteer = 0", peripheries=2];' in stmts
+
+
+def test_internal_error_exits_4_never_1(monkeypatch: pytest.MonkeyPatch,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    """A crash of baliza is exit 4 with one line naming it, not 1 ("the table is wrong")."""
+    from baliza.commands import tables
+
+    def boom(args: object) -> int:
+        raise ZeroDivisionError("float division by zero")
+
+    monkeypatch.setattr(tables, "cmd_tables", boom)
+    monkeypatch.delenv("BALIZA_TRACEBACK", raising=False)
+    assert main(["tables"]) == 4
+    err = capsys.readouterr().err
+    assert "baliza tables: internal error: ZeroDivisionError: float division by zero" in err
+    assert "Traceback" not in err
+    monkeypatch.setenv("BALIZA_TRACEBACK", "1")
+    assert main(["tables"]) == 4
+    assert "Traceback" in capsys.readouterr().err
