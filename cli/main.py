@@ -61,6 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="exit codes: 0 ok/proved, 1 violated, 2 invalid input, 3 inconclusive, "
         "4 internal error",
     )
+    parser.add_argument("--debug", action="store_true",
+                        help="print the Python traceback of an internal error (exit 4)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         module = importlib.import_module(name)
@@ -87,7 +89,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         report_errors([exc])
         return EXIT_INVALID
     except UsageError as exc:
-        print(f"baliza: error: {exc}", file=sys.stderr)
+        print(f"baliza {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_INVALID
     except BrokenPipeError:
         return EXIT_OK
@@ -95,12 +97,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"baliza {args.command}: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:  # a crash of baliza is never a verdict on the table
-        return internal_error(args.command, exc)
+        return internal_error(args.command, exc, debug=args.debug)
 
 
-def internal_error(command: str | None, exc: BaseException) -> int:
-    """Report a failure of baliza itself on one line (the traceback with
-    ``BALIZA_TRACEBACK=1``) and return :data:`EXIT_INTERNAL`.
+def internal_error(command: str | None, exc: BaseException, debug: bool = False) -> int:
+    """Report a failure of baliza itself on one line (the traceback with ``--debug``
+    or ``BALIZA_TRACEBACK=1``) and return :data:`EXIT_INTERNAL`.
 
     CI reads exit 1 as "the table is wrong": a crash must never look like that.
     """
@@ -113,9 +115,9 @@ def internal_error(command: str | None, exc: BaseException) -> int:
         last = tb[-1]
         where = f" at {os.path.basename(last.filename)}:{last.lineno}"
     print(f"baliza {command or ''}: internal error: {type(exc).__name__}: {exc}{where} "
-          f"(a bug in baliza, not a verdict on the table; set {TRACEBACK_ENV}=1 for the "
-          "traceback)", file=sys.stderr)
-    if os.environ.get(TRACEBACK_ENV):
+          "(a bug in baliza, not a verdict on the table; run with --debug for the traceback)",
+          file=sys.stderr)
+    if debug or os.environ.get(TRACEBACK_ENV):
         traceback.print_exception(exc, file=sys.stderr)
     return EXIT_INTERNAL
 

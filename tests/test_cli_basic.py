@@ -157,6 +157,5 @@ def test_internal_error_exits_4_never_1(monkeypatch: pytest.MonkeyPatch,
     err = capsys.readouterr().err
     assert "baliza tables: internal error: ZeroDivisionError: float division by zero" in err
     assert "Traceback" not in err
-    monkeypatch.setenv("BALIZA_TRACEBACK", "1")
-    assert main(["tables"]) == 4
+    assert main(["--debug", "tables"]) == 4
     assert "Traceback" in capsys.readouterr().err
