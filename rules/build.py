@@ -10,7 +10,7 @@ placeholder, so the rest of the table is still checked).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 
 from baliza.rules.errors import ExprError, Loc, RuleError, SemanticError, did_you_mean
 from baliza.rules.evaluate import EvalError, compile_scalar
@@ -54,6 +54,10 @@ _DECLARING = (("vehicle", "constant"), ("params", "constant"), ("derived", "cons
               ("inputs", "input"), ("registers", "register"))
 
 
+_RESERVED = frozenset(CONSTANTS) | frozenset(FUNCTIONS) | frozenset(OUTPUTS) | frozenset(
+    METRICS) | {"true", "false"}
+
+
 class _Builder:
     """Stage 3 state: the scope grows as sections are read, errors accumulate."""
 
@@ -73,35 +77,37 @@ class _Builder:
                 for key, _ in node.items:
                     self.declared.setdefault(str(key.value), (kind, key.loc))
 
-    def hints(self, context: str, scope: Mapping[str, Symbol]) -> dict[str, str]:
+    def hints(self, context: str, scope: Mapping[str, Symbol]) -> Mapping[str, str]:
         """Messages for names that are declared but not readable in ``context``.
 
         ``context`` is ``"constant"`` (vehicle, params, derived, ranges, initial
         values), ``"run"`` (state outputs, guards, assignments), ``"invariant"``
-        or ``"acceptance"``.
+        or ``"acceptance"``. The mapping is computed per name when looked up, so
+        parsing an expression costs no more with 3,000 declared names than with 30.
         """
-        out: dict[str, str] = {}
-        for name, (kind, loc) in self.declared.items():
-            if name in scope:
-                continue
+        return _Hints(self, context, scope)
+
+    def hint(self, name: str, context: str, scope: Mapping[str, Symbol]) -> str | None:
+        """The message for one name of :meth:`hints`, or ``None``."""
+        if name in scope:
+            return None
+        decl = self.declared.get(name)
+        if decl is not None:
+            kind, loc = decl
             if kind == "constant" and context == "constant":
-                out[name] = (
-                    f"'{name}' is defined later, at line {loc.line}; vehicle constants, params "
-                    "and derived values are evaluated in order and may only use names defined "
-                    "above them")
-            elif context in ("constant", "acceptance") and kind in ("input", "register"):
+                return (f"'{name}' is defined later, at line {loc.line}; vehicle constants, "
+                        "params and derived values are evaluated in order and may only use "
+                        "names defined above them")
+            if context in ("constant", "acceptance") and kind in ("input", "register"):
                 what = "constants, ranges and initial values" if context == "constant" else (
                     "acceptance criteria")
-                out[name] = (f"'{name}' is {_kind_text(kind)} (line {loc.line}); {what} "
-                             f"cannot read {kind}s")
-        if context != "invariant":
-            for o in OUTPUTS:
-                out.setdefault(o, f"'{o}' is an output; only invariants can read outputs")
-        if context != "acceptance":
-            for m in METRICS:
-                out.setdefault(m, f"'{m}' is a final-pose metric; only acceptance criteria "
-                                  "can read it")
-        return out
+                return (f"'{name}' is {_kind_text(kind)} (line {loc.line}); {what} "
+                        f"cannot read {kind}s")
+        if context != "invariant" and name in OUTPUTS:
+            return f"'{name}' is an output; only invariants can read outputs"
+        if context != "acceptance" and name in METRICS:
+            return f"'{name}' is a final-pose metric; only acceptance criteria can read it"
+        return None
 
     def section(self, key: str) -> Node | None:
         return self.root.get(key)
@@ -139,12 +145,12 @@ class _Builder:
             return e, 0.0
         return e, v
 
-    def symbols_of(self, *kinds: str) -> dict[str, Symbol]:
-        return {n: s for n, s in self.symbols.items() if s.kind in kinds}
+    def symbols_of(self, *kinds: str) -> Mapping[str, Symbol]:
+        """A live view of the symbols of ``kinds`` (no copy: O(1) per expression)."""
+        return _KindView(self.symbols, frozenset(kinds))
 
     def declare(self, name: str, kind: Kind, key: ScalarNode, path: str) -> bool:
-        reserved = set(CONSTANTS) | set(FUNCTIONS) | set(OUTPUTS) | set(METRICS) | {"true", "false"}
-        if name in reserved:
+        if name in _RESERVED:
             self.errors.append(SemanticError(
                 f"'{name}' is a reserved name (built-in constant, function, output or metric)",
                 key.loc, path))
@@ -169,6 +175,46 @@ class _Builder:
             self.errors.append(SemanticError(
                 f"empty range: low {lo:g} is above high {hi:g}", node.loc, path))
         return lo, hi
+
+
+class _KindView(Mapping[str, Symbol]):
+    """The symbols of some kinds, looked up in the builder's growing symbol table."""
+
+    def __init__(self, symbols: Mapping[str, Symbol], kinds: frozenset[str]) -> None:
+        self._symbols = symbols
+        self._kinds = kinds
+
+    def __getitem__(self, name: str) -> Symbol:
+        sym = self._symbols[name]
+        if sym.kind not in self._kinds:
+            raise KeyError(name)
+        return sym
+
+    def __iter__(self) -> Iterator[str]:
+        return (n for n, s in self._symbols.items() if s.kind in self._kinds)
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+
+class _Hints(Mapping[str, str]):
+    """:meth:`_Builder.hints`, computed one name at a time."""
+
+    def __init__(self, builder: _Builder, context: str, scope: Mapping[str, Symbol]) -> None:
+        self._b, self._context, self._scope = builder, context, scope
+
+    def __getitem__(self, name: str) -> str:
+        msg = self._b.hint(name, self._context, self._scope)
+        if msg is None:
+            raise KeyError(name)
+        return msg
+
+    def __iter__(self) -> Iterator[str]:
+        names = [*self._b.declared, *OUTPUTS, *METRICS]
+        return (n for n in dict.fromkeys(names) if n in self)
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
 
 
 def _kind_text(kind: str) -> str:

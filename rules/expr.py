@@ -209,6 +209,8 @@ _CMPOPS: dict[type, str] = {
     ast.NotEq: "!=",
 }
 _DEG = re.compile(r"(?<=[0-9.)])(\s+)deg\b")
+#: a numeric literal with a digit-group separator (``1_000``), not part of a name
+_UNDERSCORE_NUMBER = re.compile(r"(?<![A-Za-z0-9_.])[0-9][0-9]*_[0-9_]*(\.[0-9_]*)?")
 _FORBIDDEN_HINTS: dict[type, str] = {
     ast.Attribute: "attribute access (a.b) is not allowed",
     ast.Subscript: "subscripts (a[i]) are not allowed",
@@ -265,6 +267,17 @@ def _prescan(text: str, locate: Callable[[int], Loc], path: str = "") -> None:
                 )
         elif ch in ")]}":
             depth -= 1
+    m = _UNDERSCORE_NUMBER.search(text)
+    if m:
+        raise ExprError(f"'{m.group(0)}': write numbers without '_' separators (YAML 1.1 and "
+                        "YAML 1.2 read them differently)", locate(m.start()), path)
+    if "#" in text:
+        # A YAML comment ends a plain scalar, but inside a block (| >) or quoted
+        # scalar a '#' is text; Python's tokenizer would then silently drop the
+        # rest of its line, so the guard would mean less than it says.
+        raise ExprError("'#' inside an expression: in a block (| or >) or quoted scalar it is "
+                        "text, not a comment; move the comment outside the expression",
+                        locate(text.index("#")), path)
     if "__" in text:
         i = text.index("__")
         raise ExprError("names with '__' (dunder) are not allowed", locate(i), path)
@@ -336,7 +349,7 @@ def parse_expr(
     except (ValueError, MemoryError, RecursionError) as exc:
         raise ExprError(f"cannot parse expression: {exc}", loc, path) from None
     lead = len(src) - len(src.lstrip())
-    builder = _Builder(at, scope, path, lead, hints or {})
+    builder = _Builder(at, scope, path, lead, hints if hints is not None else {})
     # constructs that are never allowed are named first, wherever they are
     # (a lambda or a comprehension is reported as such, not as a bad call)
     for sub in ast.walk(tree.body):

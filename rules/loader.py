@@ -16,6 +16,7 @@ later stage runs only on what the earlier ones accepted:
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable, Sequence
 from importlib import resources
@@ -31,6 +32,7 @@ from baliza.rules.errors import (
     SemanticError,
     did_you_mean,
 )
+from baliza.rules.expr import Num
 from baliza.rules.model import (
     Table,
 )
@@ -143,7 +145,10 @@ def load_text(text: str, file: str = "<string>") -> Table:
     if schema_errors:
         raise RuleErrors(list(schema_errors))
     table, errors = build_table(root, file)
-    errors.extend(validate_table(table, root))
+    # an element whose expression failed holds a placeholder value: judging it
+    # again would only repeat the first error in other words
+    failed = {e.path for e in errors}
+    errors.extend(e for e in validate_table(table, root) if e.path not in failed)
     if errors:
         raise RuleErrors(errors)
     return table
@@ -220,8 +225,13 @@ def validate_table(table: Table, root: Node | None = None) -> list[RuleError]:
                 errors.append(SemanticError(
                     f"unknown state '{sname}'{did_you_mean(sname, names)}", inv.loc,
                     f"invariants({inv.id}).in"))
+    errors += _vehicle_errors(table)
     m = table.maneuver
     if m is not None:
+        if len(m.arcs) == 2 and m.arcs[0] == m.arcs[1]:
+            errors.append(SemanticError(
+                f"the two arcs of the S must be two different states (both are '{m.arcs[0]}')",
+                m.loc, "maneuver.arcs"))
         ids = {t.id for t in table.transitions}
         regs = {r.name for r in table.registers}
         if m.start not in ids:
@@ -237,6 +247,37 @@ def validate_table(table: Table, root: Node | None = None) -> list[RuleError]:
                 errors.append(SemanticError(
                     f"unknown register '{reg}'{did_you_mean(reg, regs)}", m.loc,
                     f"maneuver.{role}"))
+    return errors
+
+
+def _vehicle_errors(table: Table) -> list[RuleError]:
+    """The vehicle must be a car the simulator and the geometry can build: W, L, l > 0
+    [mm], 0 <= b < L, the front axle inside the body (l <= L - b), 0 < theta_max < 90 deg."""
+    errors: list[RuleError] = []
+    vehicle = {c.name: c for c in table.constants_decl if c.kind == "vehicle"}
+
+    def bad(name: str, msg: str) -> None:
+        errors.append(SemanticError(msg, vehicle[name].loc, f"vehicle.{name}"))
+
+    for name in ("W", "L", "l", "v_max"):
+        if name in vehicle and not vehicle[name].value > 0:
+            bad(name, f"{name} must be > 0, got {vehicle[name].value:g}")
+    if "b" in vehicle and "L" in vehicle:
+        b, length = vehicle["b"].value, vehicle["L"].value
+        if not 0 <= b < length:
+            bad("b", f"b (rear axle to rear bumper) must be in [0, L) = [0, {length:g}), got {b:g}")
+        elif "l" in vehicle and vehicle["l"].value > length - b:
+            bad("l", f"l = {vehicle['l'].value:g} puts the front axle outside the body: it must "
+                f"be at most L - b = {length - b:g}")
+    if "theta_max" in vehicle:
+        th = vehicle["theta_max"].value
+        if not 0 < th < math.pi / 2:
+            hint = ""
+            if isinstance(vehicle["theta_max"].expr, Num) and 1 <= th < 90:
+                # a bare number that reads well in degrees
+                hint = f" (did you mean {th:g} deg?)"
+            bad("theta_max", f"theta_max must be in (0, 90 deg), got {th:g} rad = "
+                f"{math.degrees(th):g} deg{hint}")
     return errors
 
 

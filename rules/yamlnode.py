@@ -95,6 +95,12 @@ _TRUE = {"true", "True", "TRUE"}
 _FALSE = {"false", "False", "FALSE"}
 _NONFINITE = re.compile(r"[-+]?\.(inf|nan)\Z", re.IGNORECASE)
 _OTHER_BASES = re.compile(r"[-+]?0[oxb][0-9a-fA-F_]+\Z")
+#: YAML 1.1 timestamps (``2001-12-14``, ``2001-12-14t21:59:43.10-05:00``): a date in 1.1,
+#: a string in 1.2 -- which the expression parser would read as arithmetic
+_TIMESTAMP = re.compile(r"[0-9]{4}-[0-9]{1,2}-[0-9]{1,2}([Tt ]|\Z)")
+#: YAML 1.1 numbers with '_' separators (``1_000``, ``1_0.5``): a number in 1.1, a string in 1.2
+_UNDERSCORE = re.compile(r"[-+]?[0-9][0-9_]*(\.[0-9_]*)?([eE][-+]?[0-9]+)?\Z")
+_DIRECTIVE = re.compile(r"%YAML[ \t]+(\S*)")
 
 MAX_NODES = 20_000
 MAX_DEPTH = 40
@@ -125,6 +131,18 @@ def resolve_plain(raw: str, loc: Loc, *, key: bool = False) -> Scalar:
         )
     if _NONFINITE.match(raw):
         raise YamlError(f"'{raw}' is not a finite number; rule tables need finite numbers", loc)
+    if _TIMESTAMP.match(raw):
+        raise YamlError(
+            f"'{raw}' is a date (timestamp) in YAML 1.1 and a string in YAML 1.2; write "
+            "arithmetic with spaces around '-' (2001 - 12 - 14)",
+            loc,
+        )
+    if "_" in raw and _UNDERSCORE.match(raw):
+        raise YamlError(
+            f"'{raw}' is the number {raw.replace('_', '')} in YAML 1.1 and a string in "
+            f"YAML 1.2; write it without '_' ({raw.replace('_', '')})",
+            loc,
+        )
     if _OTHER_BASES.match(raw):
         raise YamlError(f"'{raw}': write numbers in decimal", loc)
     if _BASE60.match(raw):
@@ -226,6 +244,7 @@ def parse_yaml(text: str, file: str) -> Node:
     >>> node.items[1][1].items[1].value
     2.5
     """
+    _check_directives(text, file)
     yaml = YAML(typ="safe", pure=True)
     try:
         events = yaml.parse(io.StringIO(text))
@@ -241,6 +260,23 @@ def parse_yaml(text: str, file: str) -> Node:
         raise YamlError(f"invalid YAML: {exc}", Loc(file, 1, 1)) from None
     except RecursionError:
         raise YamlError("YAML nested too deeply", Loc(file, 1, 1)) from None
+
+
+def _check_directives(text: str, file: str) -> None:
+    """Refuse ``%YAML`` directives other than ``%YAML 1.2``: a 1.1 document reads
+    some scalars differently, and other versions are not YAML this reader knows."""
+    for n, line in enumerate(text.splitlines(), start=1):
+        if line.startswith("---") or line.startswith("..."):
+            return
+        m = _DIRECTIVE.match(line)
+        if m and m.group(1) != "1.2":
+            version = m.group(1) or "(none)"
+            why = ("YAML 1.1 reads booleans, octal, dates and '_' numbers differently"
+                   if version == "1.1" else "not a YAML version this reader knows")
+            raise YamlError(f"%YAML {version} directive: rule tables are YAML 1.2 ({why}); "
+                            "remove the directive or write %YAML 1.2", Loc(file, n, 1))
+        if line.strip() and not line.startswith(("%", "#")):
+            return
 
 
 def _build(events: Any, file: str, text: str = "") -> Node:

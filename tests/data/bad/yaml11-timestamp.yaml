@@ -1,0 +1,21 @@
+# expect: 6:8: is a date (timestamp) in YAML 1.1
+table: mini
+vehicle: {W: 260, L: 480, l: 335, b: 65, theta_max: 30 deg}
+params:
+  d_min: 0.15 * W
+  day: 2001-12-14
+inputs:
+  SF1: {range: [20, 4000], unit: mm}
+registers: {p: 0}
+outputs:
+  speed: {range: [-200, 200]}
+  steer: {range: [-30 deg, 30 deg]}
+states:
+  SEARCH: {initial: true, speed: 100, steer: 0}
+  DONE: {final: true, speed: 0, steer: 0}
+transitions:
+  - id: go
+    from: SEARCH
+    to: DONE
+    when: SF1 > d_min + W
+    set: {p: SF1}
