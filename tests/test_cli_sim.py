@@ -48,7 +48,7 @@ def test_sim_collision_is_reported(tmp_path: Path, capsys: pytest.CaptureFixture
     [
         (["sim", "paper", "--d", "65"], "give --d and --p"),
         (["sim", "paper", "--d", "nan", "--p", "900"], "finite"),
-        (["sim", "paper", "--d", "65", "--p", "900", "--dt", "0"], "positive"),
+        (["sim", "paper", "--d", "65", "--p", "900", "--dt", "0"], "--dt: must be > 0"),
         (["sim", "paper", "--d", "65", "--p", "900", "--fault", "SF9:dropout"], "SF9"),
         (["sim", "paper", "--d", "65", "--p", "900", "--world", "bogus=1"], "KEY one of"),
         (["sim", "no-such-table", "--d", "65", "--p", "900"], "bundled tables"),

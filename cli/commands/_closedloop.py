@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from typing import Any
 
@@ -29,18 +28,19 @@ def add_world_options(p: argparse.ArgumentParser) -> None:
 
 
 def check_numbers(args: argparse.Namespace) -> None:
+    """Every option of a closed-loop run, before the run (see ``_options``)."""
+    from baliza.commands import _options as opt
     from baliza.main import UsageError
 
-    for name in ("d", "p", "dt", "t_max"):
-        v = getattr(args, name)
-        if v is not None and not math.isfinite(v):
-            raise UsageError(f"--{name.replace('_', '-')} must be a finite number")
-    if args.dt <= 0 or args.t_max <= 0:
-        raise UsageError("--dt and --t-max must be positive")
+    opt.time_step(args.dt, args.t_max)
     if args.scenario is None and (args.d is None or args.p is None):
         raise UsageError("give --d and --p (the paper layout) or --scenario FILE")
-    if args.scenario is None and (args.d < -100 or args.p <= 0):
-        raise UsageError("--p must be positive and --d above -100 mm")
+    # the paper layout: the car starts alongside the parked row, d beside it
+    opt.number("d", args.d, positive=True, hi=4000.0)
+    opt.number("p", args.p, positive=True, hi=20_000.0)
+    opt.plot_file("plot", getattr(args, "plot", None))
+    opt.plot_file("sensors_plot", getattr(args, "sensors_plot", None))
+    opt.integer("seed", args.seed, lo=0, hi=2**63 - 1)
 
 
 def build_world(args: argparse.Namespace, table: Any) -> Any:

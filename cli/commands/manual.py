@@ -6,7 +6,12 @@ import argparse
 import sys
 from typing import Any
 
-from baliza.commands._closedloop import EXIT_INVALID, add_world_options, run_and_report
+from baliza.commands._closedloop import (
+    EXIT_INVALID,
+    add_world_options,
+    check_numbers,
+    run_and_report,
+)
 
 
 def add_parser(sub: Any) -> None:
@@ -25,6 +30,7 @@ def add_parser(sub: Any) -> None:
 def cmd_manual(args: argparse.Namespace) -> int:
     from baliza.sim import ScenarioError, ScriptedController, load_commands
 
+    check_numbers(args)
     try:
         rows = load_commands(args.commands)
     except (ScenarioError, OSError, ValueError) as exc:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from typing import Any
 
@@ -89,6 +88,7 @@ def _space(args: argparse.Namespace, table: Any) -> Any:
 
 def cmd_search(args: argparse.Namespace) -> int:
     """Run the search; print the summary or JSON; return the exit code."""
+    from baliza.commands import _options as opt
     from baliza.main import UsageError
     from baliza.rules import load
     from baliza.verify.closedloop.properties import PROPERTIES
@@ -100,23 +100,17 @@ def cmd_search(args: argparse.Namespace) -> int:
     )
     from baliza.verify.closedloop.space import SpaceError
 
-    for name in ("time", "dt", "t_max", "refusal_margin"):
-        v = getattr(args, name)
-        if v is not None and not (math.isfinite(v) and v > 0):
-            raise UsageError(f"--{name.replace('_', '-')} must be a positive number")
-    if args.budget is not None and args.budget < 1:
-        raise UsageError("--budget must be at least 1")
-    if args.shrink_budget < 0:
-        raise UsageError("--shrink-budget must be >= 0")
+    opt.number("time", args.time, positive=True, hi=7 * 86400.0)
+    opt.number("refusal_margin", args.refusal_margin, positive=True, hi=10_000.0)
+    opt.time_step(args.dt, args.t_max)
+    opt.integer("budget", args.budget, lo=1, hi=10_000_000)
+    opt.integer("shrink_budget", args.shrink_budget, lo=0, hi=10_000_000)
+    opt.integer("seed", args.seed, lo=0, hi=2**63 - 1)
     props = tuple(dict.fromkeys(args.property)) if args.property else PROPERTIES
     bad = [q for q in props if q not in PROPERTIES]
     if bad:
         raise UsageError(f"unknown property {bad[0]!r}; one of {', '.join(PROPERTIES)}")
-    if args.plot:
-        from pathlib import Path
-
-        if Path(args.plot).suffix.lower() not in (".png", ".svg", ".pdf"):
-            raise UsageError("--plot FILE must end in .png, .svg or .pdf")
+    opt.plot_file("plot", args.plot)
     budget = args.budget if args.budget is not None else (None if args.time else DEFAULT_BUDGET)
 
     table = load(args.rules)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from baliza.commands._closedloop import add_world_options, run_and_report
+from baliza.commands._closedloop import add_world_options, check_numbers, run_and_report
 
 
 def add_parser(sub: Any) -> None:
@@ -25,5 +25,6 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from baliza.fsm.engine import TableController
     from baliza.rules import load
 
+    check_numbers(args)
     table = load(args.rules)
     return run_and_report(args, TableController(table), table)

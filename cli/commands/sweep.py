@@ -39,6 +39,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--backend", choices=("local", "dask"), default="local")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask scheduler address (default: a LocalCluster)")
+    p.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
+                   help="seconds to wait for the Dask scheduler before giving up (default 10)")
     p.add_argument("--out", metavar="FILE.csv", help="CSV of the cells (appended per chunk)")
     p.add_argument("--resume", action="store_true",
                    help="keep the cells already in --out and run only the missing ones")
@@ -75,23 +77,34 @@ def parse_range(text: str, what: str) -> tuple[float, float, int]:
 def cmd_sweep(args: argparse.Namespace) -> int:
     import os
 
+    from baliza.commands import _options as opt
     from baliza.main import UsageError
     from baliza.rules import load
     from baliza.verify.closedloop.world import parse_world_options
     from baliza.verify.sweep.grid import SweepSpec, default_ranges, linspace, sweep
     from baliza.verify.sweep.plot import plot_map
 
+    d_range = parse_range(args.d, "d") if args.d else None
+    p_range = parse_range(args.p, "p") if args.p else None
+    opt.integer("seeds", args.seeds, lo=1, hi=opt.MAX_RUNS)
+    opt.time_step(args.dt, args.t_max)
+    opt.integer("chunk", args.chunk, lo=1, hi=opt.MAX_RUNS)
+    opt.integer("workers", args.workers, lo=1, hi=1024)
+    opt.number("connect_timeout", args.connect_timeout, positive=True, hi=3600.0)
+    if args.out and not args.out.lower().endswith(".csv"):
+        raise UsageError(f"--out: {args.out} must end in .csv")
+    opt.output_file("out", args.out)
+    opt.plot_file("plot", args.plot)
     table = load(args.rules)
     (d_lo, d_hi, n_d), (p_lo, p_hi, n_p) = default_ranges(table)
-    if args.d:
-        d_lo, d_hi, n_d = parse_range(args.d, "d")
-    if args.p:
-        p_lo, p_hi, n_p = parse_range(args.p, "p")
-    if args.seeds < 1:
-        raise UsageError("--seeds must be >= 1")
-    if not (args.dt > 0 and math.isfinite(args.dt) and args.t_max > 0
-            and math.isfinite(args.t_max)):
-        raise UsageError("--dt and --t-max must be positive and finite")
+    if d_range:
+        d_lo, d_hi, n_d = d_range
+    if p_range:
+        p_lo, p_hi, n_p = p_range
+    runs = n_d * n_p * args.seeds
+    if runs > opt.MAX_RUNS:
+        raise UsageError(f"{n_d:,} x {n_p:,} cells x {args.seeds:,} seeds = {runs:,} runs; at "
+                         f"most {opt.MAX_RUNS:,} per sweep (split the grid)")
     if args.resume and not args.out:
         raise UsageError("--resume needs --out FILE.csv")
     if args.scheduler and args.backend != "dask":
@@ -108,11 +121,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                      dt=args.dt, t_max=args.t_max)
     executor = None
     if args.backend == "dask":
-        from baliza.verify.sweep.executors import DaskUnavailable, dask_executor
+        from baliza.verify.sweep.executors import (
+            DaskUnavailable,
+            SchedulerUnreachable,
+            dask_executor,
+        )
 
         try:
-            executor = dask_executor(args.scheduler, workers=workers)
-        except DaskUnavailable as exc:
+            executor = dask_executor(args.scheduler, workers=workers,
+                                     connect_timeout=args.connect_timeout)
+        except (DaskUnavailable, SchedulerUnreachable) as exc:
             raise UsageError(str(exc)) from None
     show = sys.stderr.isatty() and not args.quiet
     result = sweep(spec, out=args.out, resume=args.resume, workers=workers, chunk=args.chunk,

@@ -19,8 +19,13 @@ class DaskUnavailable(RuntimeError):
     """``dask.distributed`` is not installed."""
 
 
+class SchedulerUnreachable(RuntimeError):
+    """The Dask scheduler did not answer within the connect timeout."""
+
+
 def dask_executor(scheduler: str | None = None, *, workers: int = 2,
-                  processes: bool = True, threads_per_worker: int = 1) -> Executor:
+                  processes: bool = True, threads_per_worker: int = 1,
+                  connect_timeout: float = 10.0) -> Executor:
     """An executor for :func:`verify.sweep.sweep` that runs chunks on Dask.
 
     Parameters
@@ -34,11 +39,16 @@ def dask_executor(scheduler: str | None = None, *, workers: int = 2,
         process, as the tests use).
     threads_per_worker : int
         Threads per local worker (the kernel is numpy-bound: keep 1).
+    connect_timeout : float
+        Seconds to wait for ``scheduler`` [s]; it is contacted here, before any
+        chunk runs, so an unreachable address fails at once with one line.
 
     Raises
     ------
     DaskUnavailable
         When ``distributed`` cannot be imported.
+    SchedulerUnreachable
+        When ``scheduler`` does not answer within ``connect_timeout``.
     """
     try:
         from distributed import Client, LocalCluster, as_completed
@@ -54,7 +64,7 @@ def dask_executor(scheduler: str | None = None, *, workers: int = 2,
                                    dashboard_address=None)
             client = Client(cluster)
         else:
-            client = Client(scheduler)
+            client = _connect(Client, scheduler, connect_timeout)
         try:
             futures = [client.submit(run_chunk, spec, ch, pure=False) for ch in chunks]
             for fut in as_completed(futures):
@@ -64,4 +74,15 @@ def dask_executor(scheduler: str | None = None, *, workers: int = 2,
             if cluster is not None:
                 cluster.close()
 
+    if scheduler is not None:  # fail now, not after the table is loaded and chunked
+        _connect(Client, scheduler, connect_timeout).close()
     return execute
+
+
+def _connect(client_type: Any, scheduler: str, timeout: float) -> Any:
+    try:
+        return client_type(scheduler, timeout=f"{timeout}s")
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise SchedulerUnreachable(
+            f"cannot reach the Dask scheduler {scheduler!r} within {timeout:g} s "
+            f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
