@@ -81,7 +81,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from baliza.main import UsageError
     from baliza.rules import load
     from baliza.verify.closedloop.world import parse_world_options
-    from baliza.verify.sweep.grid import SweepSpec, default_ranges, linspace, sweep
+    from baliza.verify.sweep.grid import (
+        ResumeMismatch,
+        SweepSpec,
+        default_ranges,
+        linspace,
+        sweep,
+    )
     from baliza.verify.sweep.plot import plot_map
 
     d_range = parse_range(args.d, "d") if args.d else None
@@ -133,8 +139,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         except (DaskUnavailable, SchedulerUnreachable) as exc:
             raise UsageError(str(exc)) from None
     show = sys.stderr.isatty() and not args.quiet
-    result = sweep(spec, out=args.out, resume=args.resume, workers=workers, chunk=args.chunk,
-                   executor=executor, progress=show)
+    try:
+        result = sweep(spec, out=args.out, resume=args.resume, workers=workers,
+                       chunk=args.chunk, executor=executor, progress=show)
+    except ResumeMismatch as exc:
+        raise UsageError(f"--resume: {exc}") from None
+    if args.resume:
+        print(f"resumed {result.resumed} cells from {args.out}"
+              + (f"; dropped {result.dropped} rows (a torn last line, rows that do not parse, "
+                 "duplicates or cells not in this grid): run again" if result.dropped else ""))
     print(summary(result, table))
     if args.plot:
         info = plot_map(result, args.plot, table)

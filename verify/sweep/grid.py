@@ -11,6 +11,9 @@ of :data:`baliza.verify.sweep.batch.CLASSES`.
 from __future__ import annotations
 
 import csv
+import hashlib
+import io
+import json
 import math
 import os
 import sys
@@ -157,15 +160,128 @@ def run_chunk(spec: SweepSpec, cells: Sequence[tuple[float, float]]) -> list[dic
 def csv_columns() -> list[str]:
     """Columns of the sweep CSV, in order."""
     return (["d", "p", "outcome", "runs"] + [f"rate_{c}" for c in CLASSES]
-            + [m for m, _ in CSV_METRICS] + ["states"])
+            + [m for m, _ in CSV_METRICS] + ["states", "sweep"])
+
+
+class ResumeMismatch(ValueError):
+    """``--resume`` on a CSV written by another sweep (table, grid or settings)."""
+
+
+def spec_stamp(spec: SweepSpec) -> dict[str, Any]:
+    """What ties a CSV row to its sweep: the table's SHA-256 and every setting.
+
+    The grid is recorded by its size and a SHA-256 of its exact values. Every row
+    carries :func:`sweep_id`, the SHA-256 of this stamp, so rows of another grid,
+    another table (even an edited file of the same name) or other settings are
+    refused on ``--resume`` instead of passed off as this sweep's.
+    """
+    table = _table(spec.rules)
+    try:
+        with open(table.file, "rb") as fh:
+            table_sha = hashlib.sha256(fh.read()).hexdigest()
+    except OSError:
+        table_sha = ""
+    grid = json.dumps([list(map(repr, spec.d_values)), list(map(repr, spec.p_values))])
+    return {"format": 1, "table": table.id, "table_sha256": table_sha,
+            "grid": [len(spec.d_values), len(spec.p_values)],
+            "grid_sha256": hashlib.sha256(grid.encode()).hexdigest(),
+            "seeds": spec.seeds, "noise": spec.noise, "world": [list(w) for w in spec.world],
+            "dt": spec.dt, "t_max": spec.t_max}
+
+
+def sweep_id(spec: SweepSpec) -> str:
+    """The ``sweep`` column of every row: 16 hex digits of the SHA-256 of the stamp."""
+    text = json.dumps(spec_stamp(spec), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@dataclass
+class ResumedRows:
+    """What :func:`read_resume` kept of a CSV, and what it dropped [rows]."""
+
+    rows: list[dict[str, str]]
+    dropped: int
+    torn: bool
 
 
 def read_csv(path: str | os.PathLike[str]) -> list[dict[str, str]]:
-    """Rows of a sweep CSV (empty when the file does not exist)."""
+    """Rows of a sweep CSV (empty when the file does not exist); the stamp line, a torn
+    last line and rows that do not parse are skipped."""
+    return read_resume(path, None).rows
+
+
+def _split_lines(data: bytes) -> tuple[list[str], bool]:
+    """Complete lines of ``data`` (each ended by a newline) and whether a torn
+    (unterminated) last line was left out."""
+    text = data.decode("utf-8", errors="replace")
+    torn = bool(text) and not text.endswith("\n")
+    lines = text.split("\n")
+    return lines[:-1], torn and bool(lines[-1])
+
+
+def _valid_row(row: dict[str, str | None], cells: set[tuple[float, float]] | None) -> bool:
+    if None in row or any(row.get(c) is None for c in csv_columns()):
+        return False  # too many or too few fields
+    if row["outcome"] not in CLASSES:
+        return False
+    try:
+        key = _key(row["d"] or "", row["p"] or "")
+        float(row["runs"] or "")
+        for c in CLASSES:
+            float(row[f"rate_{c}"] or "")
+    except ValueError:
+        return False
+    return cells is None or key in cells
+
+
+def read_resume(path: str | os.PathLike[str], spec: SweepSpec | None) -> ResumedRows:
+    """The complete, valid rows of a sweep CSV, for ``spec`` (``None``: any sweep).
+
+    A row is kept only if its line is complete (ends in a newline), it has every
+    column, its numbers parse, its outcome is a class, and its cell belongs to the
+    grid of ``spec``; the first row of a cell wins. With ``spec``, a complete row
+    of another sweep (its ``sweep`` column is not :func:`sweep_id`) makes the
+    whole file :class:`ResumeMismatch`: it is not this sweep's CSV.
+    """
     if not os.path.exists(path):
-        return []
-    with open(path, newline="") as fh:
-        return [row for row in csv.DictReader(fh) if row.get("d") and row.get("p")]
+        return ResumedRows([], 0, False)
+    with open(path, "rb") as fh:
+        lines, torn = _split_lines(fh.read())
+    if not lines:
+        return ResumedRows([], int(torn), torn)
+    reader = csv.DictReader(io.StringIO("\n".join(lines) + "\n"))
+    if list(reader.fieldnames or ()) != csv_columns():
+        raise ResumeMismatch(f"{path}: not a sweep CSV of this baliza version (its header "
+                             "differs); write a new --out")
+    cells = {_key(*c) for c in spec.cells()} if spec is not None else None
+    sid = sweep_id(spec) if spec is not None else None
+    kept: dict[tuple[float, float], dict[str, str]] = {}
+    dropped = int(torn)
+    for row in reader:
+        if not _valid_row(row, None):
+            dropped += 1
+            continue
+        if sid is not None and row["sweep"] != sid:
+            raise ResumeMismatch(
+                f"{path} holds rows of another sweep (sweep id {row['sweep']}, this sweep "
+                f"{sid}: the table's SHA-256, the grid, seeds, noise, world, dt or t_max "
+                "differ); resume with the same table and options, or write a new --out")
+        key = _key(row["d"], row["p"])
+        if (cells is not None and key not in cells) or key in kept:
+            dropped += 1
+            continue
+        kept[key] = row
+    return ResumedRows(list(kept.values()), dropped, torn)
+
+
+def _csv_text(rows: Sequence[dict[str, Any]], header: bool = False) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=csv_columns(), extrasaction="ignore",
+                            lineterminator="\n")
+    if header:
+        writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
 
 
 def _key(d: float | str, p: float | str) -> tuple[float, float]:
@@ -248,12 +364,18 @@ class SweepResult:
         Cells simulated by this call (the others came from ``--resume``).
     seconds : float
         Wall time of this call [s].
+    resumed, dropped : int
+        Rows kept from the CSV by ``--resume``, and rows dropped there (a torn
+        last line, rows that do not parse or are not cells of this grid,
+        duplicates): those cells are run again.
     """
 
     spec: SweepSpec
     rows: list[dict[str, Any]]
     ran: int
     seconds: float
+    resumed: int = 0
+    dropped: int = 0
 
     def grid(self) -> NDArray[np.int64]:
         """Class index (into :data:`CLASSES`) per cell, shape ``(len(d), len(p))``; -1 missing."""
@@ -318,8 +440,10 @@ def sweep(
     """
     t0 = time.perf_counter()
     done_rows: dict[tuple[float, float], dict[str, Any]] = {}
-    if resume and out is not None:
-        for row in read_csv(out):
+    kept = ResumedRows([], 0, False)
+    if resume and out is not None and os.path.exists(out) and os.path.getsize(out) > 0:
+        kept = read_resume(out, spec)
+        for row in kept.rows:
             done_rows[_key(row["d"], row["p"])] = row
     cells = [c for c in spec.cells() if _key(*c) not in done_rows]
     par = max(1, workers)
@@ -328,27 +452,37 @@ def sweep(
     run = executor if executor is not None else local_executor(workers)
     bar = Progress(len(cells), progress)
     fh: TextIO | None = None
-    writer = None
+    sid = sweep_id(spec)
     if out is not None:
-        fresh = not (resume and os.path.exists(out) and os.path.getsize(out) > 0)
-        fh = open(out, "w" if fresh else "a", newline="")  # noqa: SIM115 - closed below
-        writer = csv.DictWriter(fh, fieldnames=csv_columns(), extrasaction="ignore")
-        if fresh:
-            writer.writeheader()
-            fh.flush()
+        fh = _open_out(out, kept.rows)
     try:
         if chunks:
             for rows in run(spec, chunks):
                 for row in rows:
+                    row["sweep"] = sid
                     done_rows[_key(row["d"], row["p"])] = row
-                if writer is not None and fh is not None:
-                    writer.writerows(rows)
+                if fh is not None:
+                    fh.write(_csv_text(rows))  # whole rows, each ending in a newline
                     fh.flush()
                 bar.advance(len(rows))
     finally:
         if fh is not None:
             fh.close()
     ordered = [done_rows[_key(*c)] for c in spec.cells() if _key(*c) in done_rows]
-    return SweepResult(spec, ordered, len(cells), time.perf_counter() - t0)
+    return SweepResult(spec, ordered, len(cells), time.perf_counter() - t0,
+                       resumed=len(kept.rows), dropped=kept.dropped)
+
+
+def _open_out(out: str | os.PathLike[str], kept: Sequence[dict[str, Any]]) -> TextIO:
+    """The CSV, rewritten with its header and the ``kept`` rows (atomically: a torn
+    or invalid line never stays in front of new rows), open for appending."""
+    text = _csv_text(kept, header=True)
+    tmp = f"{os.fspath(out)}.tmp"
+    with open(tmp, "w", encoding="utf-8", newline="") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, out)
+    return open(out, "a", encoding="utf-8", newline="")  # noqa: SIM115 - closed by sweep
 
 
