@@ -270,22 +270,7 @@ class CollisionChecker:
             return None
         cand = np.asarray(coarse, dtype=np.intp)
         polys = self.polygons[cand]
-        dphi = abs(p1.phi - p0.phi)
-        chord = math.hypot(p1.x - p0.x, p1.y - p0.y)
-        arc = chord * (1.0 if dphi < 1e-9 else (dphi / 2) / math.sin(min(dphi / 2, 3.0)))
-        r_max = math.hypot(max(self.vehicle.L - self.vehicle.b, self.vehicle.b),
-                           self.vehicle.W / 2)
-        travel = arc + r_max * dphi  # bound on any body point's path length
-        n = max(1, math.ceil(travel / tol), math.ceil(dphi / math.radians(10.0)))
-        n = min(n, max_substeps)
-        taus = np.linspace(0.0, dt, n + 1)
-        poses = [pose_at(float(tau)) for tau in taus]
-        xs = np.array([p.x for p in poses])
-        ys = np.array([p.y for p in poses])
-        ph = np.array([p.phi for p in poses])
-        hulls = swept_polygons_np(xs[:-1], ys[:-1], ph[:-1], xs[1:], ys[1:], ph[1:],
-                                  self.vehicle)
-        met_sub = np.asarray(shapely.intersects(hulls[:, None], polys[None, :]), dtype=bool)
+        taus, poses, met_sub = self._substeps(pose_at, p0, p1, dt, polys, tol, max_substeps)
         rows = np.nonzero(met_sub.any(axis=1))[0]
         if rows.size == 0:
             return None
@@ -311,7 +296,46 @@ class CollisionChecker:
         pose = pose_at(hi)
         flags = met(hi)
         k = int(np.argmax(flags)) if flags.any() else int(np.argmax(met_sub[j]))
-        idx = int(cand[k])
+        return self._contact(int(cand[k]), start, pose, t0 + hi)
+
+    def _substeps(
+        self,
+        pose_at: Callable[[float], Pose],
+        p0: Pose,
+        p1: Pose,
+        dt: float,
+        polys: NDArray[np.object_],
+        tol: float,
+        max_substeps: int,
+    ) -> tuple[FloatArray, list[Pose], NDArray[np.bool_]]:
+        """Sub-steps of :meth:`check_step` in which no body point moves more than ``tol`` [mm].
+
+        Returns their boundary times ``taus`` [s] and poses, and which sub-step
+        hull meets which of ``polys`` (``(n, len(polys))``).
+        """
+        dphi = abs(p1.phi - p0.phi)
+        chord = math.hypot(p1.x - p0.x, p1.y - p0.y)
+        arc = chord * (1.0 if dphi < 1e-9 else (dphi / 2) / math.sin(min(dphi / 2, 3.0)))
+        r_max = math.hypot(max(self.vehicle.L - self.vehicle.b, self.vehicle.b),
+                           self.vehicle.W / 2)
+        travel = arc + r_max * dphi  # bound on any body point's path length
+        n = max(1, math.ceil(travel / tol), math.ceil(dphi / math.radians(10.0)))
+        n = min(n, max_substeps)
+        taus = np.linspace(0.0, dt, n + 1)
+        poses = [pose_at(float(tau)) for tau in taus]
+        xs = np.array([p.x for p in poses])
+        ys = np.array([p.y for p in poses])
+        ph = np.array([p.phi for p in poses])
+        hulls = swept_polygons_np(xs[:-1], ys[:-1], ph[:-1], xs[1:], ys[1:], ph[1:],
+                                  self.vehicle)
+        met_sub = np.asarray(shapely.intersects(hulls[:, None], polys[None, :]), dtype=bool)
+        return taus, poses, met_sub
+
+    def _contact(self, idx: int, start: Pose, pose: Pose, t: float) -> Contact:
+        """The :class:`Contact` with obstacle ``idx`` at ``pose`` (time ``t`` [s]).
+
+        ``start`` is the pose at the start of the hitting sub-step.
+        """
         poly = self.polygons[idx]
         region = shapely.intersection(self.vehicle.footprint(pose), poly)
         if region.is_empty:
@@ -319,7 +343,7 @@ class CollisionChecker:
         if region.is_empty:  # numerical corner case: nearest points
             region = shapely.shortest_line(self.vehicle.footprint(pose), poly)
         pt = region.representative_point()
-        return Contact(self.names[idx], (float(pt.x), float(pt.y)), t0 + hi, pose)
+        return Contact(self.names[idx], (float(pt.x), float(pt.y)), t, pose)
 
 
 # ---------------------------------------------------------------- batch helpers

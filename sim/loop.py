@@ -257,148 +257,220 @@ def run(
     veh = vehicle if vehicle is not None else world.vehicle
     cfg = sensors if sensors is not None else SensorConfig()
     fault_set = faults if isinstance(faults, FaultSet) else FaultSet.parse(faults)
-    rng = np.random.default_rng(seed)
-    injector = (
-        FaultInjector(fault_set, rng, cfg.lidar.range_min, cfg.lidar.range_max)
-        if fault_set
-        else None
-    )
-    suite = SensorSuite(world, veh, cfg, rng if noise else None, injector)
-    checker = CollisionChecker(world, veh)
-    step_fn = step_arc if integrator == "arc" else step_euler
-    period = dt if controller_rate_hz is None else 1.0 / controller_rate_hz
-    n_steps = int(math.floor(t_max / dt + 1e-9))
-    recorder = TraceRecorder(cfg.beams) if record else None
+    loop = _Run(controller, world, veh, cfg, fault_set, dt=dt, t_max=t_max, noise=noise,
+                seed=seed, controller_rate_hz=controller_rate_hz, record=record,
+                integrator=integrator)
+    loop.start()
+    loop.drive()
+    return loop.outcome(acceptance, seed)
 
-    pose = world.start
-    kind: str | None = None
-    error: str | None = None
-    collision: Collision | None = None
-    states: list[str] = []
-    state = "?"
-    last_fired: str | None = None
-    first_change_t = math.nan
 
-    def note_state(s: str, t: float) -> None:
-        nonlocal first_change_t
+class _Run:
+    """The state of one :func:`run` (arguments as there), advanced stage by stage.
+
+    :meth:`start` resets the controller and checks the start pose;
+    :meth:`drive` runs the steps (:meth:`tick`: sensors and controller;
+    :meth:`move`: limits, kinematics, collision, sensor update, end of road)
+    until :attr:`kind` is set; :meth:`outcome` builds the :class:`Outcome`.
+    """
+
+    def __init__(self, controller: Controller, world: World, veh: VehicleParams,
+                 cfg: SensorConfig, fault_set: FaultSet, *, dt: float, t_max: float,
+                 noise: bool, seed: int | None, controller_rate_hz: float | None,
+                 record: bool, integrator: Literal["arc", "euler"]) -> None:
+        self.controller = controller
+        self.world = world
+        self.veh = veh
+        self.dt = dt
+        rng = np.random.default_rng(seed)
+        injector = (
+            FaultInjector(fault_set, rng, cfg.lidar.range_min, cfg.lidar.range_max)
+            if fault_set
+            else None
+        )
+        self.suite = SensorSuite(world, veh, cfg, rng if noise else None, injector)
+        self.checker = CollisionChecker(world, veh)
+        self.step_fn = step_arc if integrator == "arc" else step_euler
+        self.period = dt if controller_rate_hz is None else 1.0 / controller_rate_hz
+        self.n_steps = int(math.floor(t_max / dt + 1e-9))
+        self.recorder = TraceRecorder(cfg.beams) if record else None
+        # -- what the outcome reports ------------------------------------------
+        self.pose = world.start
+        self.kind: str | None = None
+        self.error: str | None = None
+        self.collision: Collision | None = None
+        self.states: list[str] = []
+        self.state = "?"
+        self.last_fired: str | None = None
+        self.first_change_t = math.nan
+        # -- held between steps and controller ticks ---------------------------
+        self.clear = np.zeros(0)  # clearances at the current pose [mm]
+        self.cmd_speed = self.cmd_steer = 0.0
+        self.steer_prev = 0.0  # wheels straight at the start
+        self.readings_row: tuple[float, ...] = tuple(math.nan for _ in READING_KEYS)
+        self.tick_index = 0
+        self.next_tick = 0.0
+        self.k = 0
+        self.t = 0.0
+
+    def note_state(self, s: str, t: float) -> None:
+        """Append state ``s`` entered at ``t`` [s] to the visited states (repeats collapsed)."""
+        states = self.states
         if not states or states[-1] != s:
-            if states and math.isnan(first_change_t):
-                first_change_t = t
+            if states and math.isnan(self.first_change_t):
+                self.first_change_t = t
             states.append(s)
 
-    try:
-        controller.reset()
-        state = str(controller.state)
-        note_state(state, 0.0)
-    except Exception as exc:  # noqa: BLE001 - any controller failure is an outcome
-        kind, error = "controller_error", f"reset: {type(exc).__name__}: {exc}"
+    def start(self) -> None:
+        """Reset the controller, sense at the start pose; a start in contact is a collision."""
+        try:
+            self.controller.reset()
+            self.state = str(self.controller.state)
+            self.note_state(self.state, 0.0)
+        except Exception as exc:  # noqa: BLE001 - any controller failure is an outcome
+            self.kind, self.error = "controller_error", f"reset: {type(exc).__name__}: {exc}"
+        pose, checker = self.pose, self.checker
+        self.suite.update(pose, 0.0, 0.0)
+        self.clear = checker.observe(pose)
+        if self.kind is None:
+            start_hits = [i for i, c in enumerate(self.clear) if c <= 0.0]
+            if start_hits:
+                i = start_hits[0]
+                self.kind = "collision"
+                self.collision = Collision(
+                    checker.names[i], _contact_point(checker, pose, i), 0.0, pose, self.state,
+                    None
+                )
 
-    suite.update(pose, 0.0, 0.0)
-    clear = checker.observe(pose)
-    if kind is None:
-        start_hits = [i for i, c in enumerate(clear) if c <= 0.0]
-        if start_hits:
-            i = start_hits[0]
-            kind = "collision"
-            collision = Collision(
-                checker.names[i], _contact_point(checker, pose, i), 0.0, pose, state, None
-            )
+    def drive(self) -> None:
+        """Step until the run has ended (:attr:`kind` set)."""
+        while self.kind is None:
+            self.t = t = self.k * self.dt
+            tick = False
+            transition: str | None = None
+            if t >= self.next_tick - 1e-9:
+                tick = True
+                ended, transition = self.tick(t)
+                if ended:
+                    break
+            if self.k >= self.n_steps:
+                self.kind = "timeout"
+                break
+            if self.move(t, tick, transition):
+                break
 
-    cmd_speed = cmd_steer = 0.0
-    steer_prev = 0.0  # wheels straight at the start
-    readings_row: tuple[float, ...] = tuple(math.nan for _ in READING_KEYS)
-    tick_index = 0
-    next_tick = 0.0
-    k = 0
-    t = 0.0
-    while kind is None:
-        t = k * dt
-        tick = False
+    def record(self, t: float, u_speed: float, u_steer: float, tick: bool,
+               transition: str | None) -> None:
+        """Add the trace row of the step from ``t`` [s] (with ``record=True``)."""
+        if self.recorder is not None:
+            pose = self.pose
+            self.recorder.add((t, pose.x, pose.y, pose.phi, self.cmd_speed, self.cmd_steer,
+                               u_speed, u_steer),
+                              self.readings_row, tuple(self.suite.true), tick, self.state,
+                              transition)
+
+    def tick(self, t: float) -> tuple[bool, str | None]:
+        """A controller tick at ``t`` [s]: read the sensors, step the controller.
+
+        Returns whether the run ended (``controller_error`` or ``parked``) and
+        the transition fired (``None`` for none).
+        """
+        self.tick_index += 1
+        self.next_tick = self.tick_index * self.period
+        readings = self.suite.read(t)
+        self.readings_row = tuple(readings.get(key, math.nan) for key in READING_KEYS)
+        controller = self.controller
         transition: str | None = None
-        if t >= next_tick - 1e-9:
-            tick = True
-            tick_index += 1
-            next_tick = tick_index * period
-            readings = suite.read(t)
-            readings_row = tuple(readings.get(key, math.nan) for key in READING_KEYS)
-            try:
-                command = controller.step(readings, t)
-                cmd_speed = float(command.speed)
-                cmd_steer = float(command.steer)
-                state = str(controller.state)
-                lt = controller.last_transition
-                transition = None if lt is None else str(lt)
-                finished = bool(controller.finished)
-            except Exception as exc:  # noqa: BLE001 - any controller failure is an outcome
-                kind, error = "controller_error", f"{type(exc).__name__}: {exc}"
-                break
-            if transition is not None:
-                last_fired = transition
-            note_state(state, t)
-            if not (math.isfinite(cmd_speed) and math.isfinite(cmd_steer)):
-                kind = "controller_error"
-                error = f"non-finite command (speed={cmd_speed!r}, steer={cmd_steer!r})"
-                break
-            if finished:
-                kind = "parked"
-                if recorder is not None:
-                    recorder.add((t, pose.x, pose.y, pose.phi, cmd_speed, cmd_steer, 0.0, 0.0),
-                                 readings_row, tuple(suite.true), tick, state, transition)
-                break
-        if k >= n_steps:
-            kind = "timeout"
-            break
-        u = limit_command(cmd_speed, cmd_steer, veh, dt, steer_prev)
-        if recorder is not None:
-            recorder.add((t, pose.x, pose.y, pose.phi, cmd_speed, cmd_steer, u.speed, u.steer),
-                         readings_row, tuple(suite.true), tick, state, transition)
-        new_pose = step_fn(pose, u.speed, u.steer, dt, veh)
+        try:
+            command = controller.step(readings, t)
+            self.cmd_speed = float(command.speed)
+            self.cmd_steer = float(command.steer)
+            self.state = str(controller.state)
+            lt = controller.last_transition
+            transition = None if lt is None else str(lt)
+            finished = bool(controller.finished)
+        except Exception as exc:  # noqa: BLE001 - any controller failure is an outcome
+            self.kind, self.error = "controller_error", f"{type(exc).__name__}: {exc}"
+            return True, transition
+        if transition is not None:
+            self.last_fired = transition
+        self.note_state(self.state, t)
+        cmd_speed, cmd_steer = self.cmd_speed, self.cmd_steer
+        if not (math.isfinite(cmd_speed) and math.isfinite(cmd_steer)):
+            self.kind = "controller_error"
+            self.error = f"non-finite command (speed={cmd_speed!r}, steer={cmd_steer!r})"
+            return True, transition
+        if finished:
+            self.kind = "parked"
+            self.record(t, 0.0, 0.0, True, transition)
+            return True, transition
+        return False, transition
+
+    def move(self, t: float, tick: bool, transition: str | None) -> bool:
+        """Limits, motion and collision check of the step from ``t`` [s], then the sensors.
+
+        Returns whether the run ended (``collision`` or ``refused``).
+        """
+        veh, checker = self.veh, self.checker
+        u = limit_command(self.cmd_speed, self.cmd_steer, veh, self.dt, self.steer_prev)
+        self.record(t, u.speed, u.steer, tick, transition)
+        pose = self.pose
+        new_pose = self.step_fn(pose, u.speed, u.steer, self.dt, veh)
         contact = checker.check_step(
-            _pose_along(step_fn, pose, u.speed, u.steer, veh), dt, t, clear
+            _pose_along(self.step_fn, pose, u.speed, u.steer, veh), self.dt, t, self.clear
         )
         if contact is not None:
-            pose = contact.pose
-            t = contact.t
-            checker.observe(pose)
-            kind = "collision"
-            collision = Collision(
-                contact.obstacle, contact.point, contact.t, contact.pose, state, last_fired
+            self.pose = contact.pose
+            self.t = contact.t
+            checker.observe(self.pose)
+            self.kind = "collision"
+            self.collision = Collision(
+                contact.obstacle, contact.point, contact.t, contact.pose, self.state,
+                self.last_fired
             )
-            break
-        pose = new_pose
-        steer_prev = u.steer
-        k += 1
-        t = k * dt
-        suite.update(pose, t, u.speed * dt)
-        clear = checker.observe(pose)
-        if pose.x > world.x_end:
-            kind = "refused"
-            break
+            return True
+        self.pose = new_pose
+        self.steer_prev = u.steer
+        self.k += 1
+        self.t = self.k * self.dt
+        self.suite.update(new_pose, self.t, u.speed * self.dt)
+        self.clear = checker.observe(new_pose)
+        if new_pose.x > self.world.x_end:
+            self.kind = "refused"
+            return True
+        return False
 
-    min_clear = {n: float(c) for n, c in zip(checker.names, checker.min_clearance, strict=True)}
-    maneuver = t - first_change_t if math.isfinite(first_change_t) else math.nan
-    metrics = final_metrics(
-        kind, pose, world, veh, time_s=t, maneuver_time_s=maneuver, min_clearance=min_clear
-    )
-    if acceptance is not None:
-        criteria = {str(k_): bool(v) for k_, v in acceptance(metrics).items()}
-        verdict = AcceptanceResult(kind == "parked" and all(criteria.values()), criteria)
-    else:
-        verdict = AcceptanceResult(kind == "parked", {})
-    return Outcome(
-        kind=kind,
-        time_s=t,
-        final_pose=pose,
-        metrics=metrics,
-        acceptance=verdict,
-        states=tuple(states),
-        state=state,
-        last_transition=last_fired,
-        collision=collision,
-        error=error,
-        seed=seed,
-        trace=recorder.freeze() if recorder is not None else None,
-    )
+    def outcome(self, acceptance: Acceptance | None, seed: int | None) -> Outcome:
+        """The :class:`Outcome` of the ended run."""
+        kind, t, pose, checker = self.kind, self.t, self.pose, self.checker
+        assert kind is not None
+        min_clear = {n: float(c) for n, c in zip(checker.names, checker.min_clearance,
+                                                 strict=True)}
+        first_change_t = self.first_change_t
+        maneuver = t - first_change_t if math.isfinite(first_change_t) else math.nan
+        metrics = final_metrics(
+            kind, pose, self.world, self.veh, time_s=t, maneuver_time_s=maneuver,
+            min_clearance=min_clear
+        )
+        if acceptance is not None:
+            criteria = {str(k_): bool(v) for k_, v in acceptance(metrics).items()}
+            verdict = AcceptanceResult(kind == "parked" and all(criteria.values()), criteria)
+        else:
+            verdict = AcceptanceResult(kind == "parked", {})
+        return Outcome(
+            kind=kind,
+            time_s=t,
+            final_pose=pose,
+            metrics=metrics,
+            acceptance=verdict,
+            states=tuple(self.states),
+            state=self.state,
+            last_transition=self.last_fired,
+            collision=self.collision,
+            error=self.error,
+            seed=seed,
+            trace=self.recorder.freeze() if self.recorder is not None else None,
+        )
 
 
 def _pose_along(

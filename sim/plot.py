@@ -16,14 +16,20 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
 from baliza.sim.protocol import BEAMS
 from baliza.sim.sensors import BEAM_ANGLES, LidarModel, scanner_mounts
 from baliza.sim.vehicle import Pose, VehicleParams
-from baliza.sim.world import World
+from baliza.sim.world import PaperLayout, World
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
     from baliza.sim.loop import Outcome
+    from baliza.sim.trace import Trace
+
+FloatArray = NDArray[np.float64]
 
 FORMATS = (".png", ".svg", ".pdf")
 _KIND_COLOUR = {"vehicle": "#8c9db5", "obstacle": "#c98b6b", "kerb": "#9a9a9a"}
@@ -135,8 +141,6 @@ def plot_trajectory(
         The written file.
     """
     from matplotlib.figure import Figure
-    from matplotlib.patches import Circle
-    from matplotlib.patches import Polygon as MplPolygon
 
     out = _check_path(path)
     veh = vehicle if vehicle is not None else world.vehicle
@@ -145,6 +149,25 @@ def plot_trajectory(
     fig = Figure(figsize=(11, 6), layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
     ax.set_aspect("equal")
+
+    _draw_obstacles(ax, world)
+    poses, corners = _draw_path(ax, outcome, veh)
+    _draw_footprints(ax, outcome, poses, veh, every_s)
+    start = _auto_start(outcome) if circles_from == "auto" else circles_from
+    if start is not None and world.layout is not None:
+        _draw_eq5(ax, start, world.layout, veh)
+    if tr is not None and len(tr) and beams_at:
+        _draw_beams(ax, tr, poses, veh, lid, beams_at)
+
+    _frame(ax, corners, world)
+    ax.set_title(title or f"outcome: {outcome.kind}  (t = {outcome.time_s:.2f} s)")
+    fig.savefig(out)
+    return out
+
+
+def _draw_obstacles(ax: Axes, world: World) -> None:
+    """The obstacles, filled by kind, named (the kerb unnamed)."""
+    from matplotlib.patches import Polygon as MplPolygon
 
     for ob in world.obstacles:
         for part in getattr(ob.polygon, "geoms", [ob.polygon]):
@@ -155,6 +178,14 @@ def plot_trajectory(
         if ob.kind != "kerb":
             ax.annotate(ob.name, (c.x, c.y), ha="center", va="center", fontsize=7, zorder=5)
 
+
+def _draw_path(ax: Axes, outcome: Outcome, veh: VehicleParams) -> tuple[list[Pose], FloatArray]:
+    """The rear-axle path, the body corners' and the wheels' tracks.
+
+    Returns the poses drawn (the trace's and the final pose) and their body
+    corners ``(n, 4, 2)`` [mm].
+    """
+    tr = outcome.trace
     poses: list[Pose] = []
     if tr is not None and len(tr):
         poses = [Pose(float(a), float(b), float(c)) for a, b, c in zip(tr.x, tr.y, tr.phi,
@@ -172,7 +203,15 @@ def plot_trajectory(
         w = np.array([wp[key] for wp in wheels])
         ax.plot(w[:, 0], w[:, 1], lw=0.7, color="tab:green", alpha=0.7,
                 label="wheels" if k == 0 else None, zorder=3)
+    return poses, corners
 
+
+def _draw_footprints(ax: Axes, outcome: Outcome, poses: Sequence[Pose], veh: VehicleParams,
+                     every_s: float) -> None:
+    """Footprint outlines every ``every_s`` [s] and the filled final pose."""
+    from matplotlib.patches import Polygon as MplPolygon
+
+    tr = outcome.trace
     if tr is not None and len(tr):
         t_marks = np.arange(0.0, float(tr.t[-1]) + 1e-9, max(every_s, 1e-6))
         idx = np.unique(np.searchsorted(tr.t, t_marks).clip(0, len(tr) - 1))
@@ -183,39 +222,48 @@ def plot_trajectory(
     ax.add_patch(MplPolygon(veh.corners(outcome.final_pose), closed=True, fc="tab:blue",
                             ec="navy", alpha=0.35, zorder=4, label="final pose"))
 
-    start = _auto_start(outcome) if circles_from == "auto" else circles_from
-    if start is not None and world.layout is not None:
-        eq = eq5_circles((start.x, start.y), veh.W, world.layout.d, world.layout.p)
-        for centre, name in ((eq.O_I, "O_I"), (eq.O_F, "O_F")):
-            ax.add_patch(Circle(centre, eq.R, fill=False, ec="tab:red", lw=0.8, ls="--",
-                                zorder=3))
-            ax.plot(*centre, "+", color="tab:red")
-            ax.annotate(name, centre, fontsize=7, color="tab:red")
-        for pt, name in ((eq.I, "I"), (eq.M, "M"), (eq.F, "F")):
-            ax.plot(*pt, "o", ms=3, color="tab:red", zorder=6)
-            ax.annotate(name, pt, fontsize=8, color="tab:red", xytext=(3, 3),
-                        textcoords="offset points")
 
-    if tr is not None and len(tr) and beams_at:
-        mounts = scanner_mounts(veh)
-        for tb in beams_at:
-            i = int(np.clip(np.searchsorted(tr.t, tb), 0, len(tr) - 1))
-            pose = poses[i]
-            for name in BEAMS:
-                if name not in tr.true_ranges:
-                    continue
-                scanner, ang = BEAM_ANGLES[name]
-                ox, oy = pose.to_world(*mounts[scanner][:2])
-                r = float(tr.true_ranges[name][i])
-                hit = lid.range_min <= r <= lid.range_max
-                rr = r if hit else lid.range_max
-                a = pose.phi + ang
-                ax.plot([ox, ox + rr * math.cos(a)], [oy, oy + rr * math.sin(a)],
-                        color=_BEAM_COLOUR[name], lw=0.8, ls="-" if hit else "--", zorder=5)
-                if hit:
-                    ax.plot(ox + rr * math.cos(a), oy + rr * math.sin(a), ".", ms=4,
-                            color=_BEAM_COLOUR[name], zorder=6)
+def _draw_eq5(ax: Axes, start: Pose, layout: PaperLayout, veh: VehicleParams) -> None:
+    """The two circles of Eq. 5 from ``start`` and the points I, M, F."""
+    from matplotlib.patches import Circle
 
+    eq = eq5_circles((start.x, start.y), veh.W, layout.d, layout.p)
+    for centre, name in ((eq.O_I, "O_I"), (eq.O_F, "O_F")):
+        ax.add_patch(Circle(centre, eq.R, fill=False, ec="tab:red", lw=0.8, ls="--",
+                            zorder=3))
+        ax.plot(*centre, "+", color="tab:red")
+        ax.annotate(name, centre, fontsize=7, color="tab:red")
+    for pt, name in ((eq.I, "I"), (eq.M, "M"), (eq.F, "F")):
+        ax.plot(*pt, "o", ms=3, color="tab:red", zorder=6)
+        ax.annotate(name, pt, fontsize=8, color="tab:red", xytext=(3, 3),
+                    textcoords="offset points")
+
+
+def _draw_beams(ax: Axes, tr: Trace, poses: Sequence[Pose], veh: VehicleParams,
+                lid: LidarModel, beams_at: Sequence[float]) -> None:
+    """The six named beams at the times ``beams_at`` [s]: to the hit, dashed without return."""
+    mounts = scanner_mounts(veh)
+    for tb in beams_at:
+        i = int(np.clip(np.searchsorted(tr.t, tb), 0, len(tr) - 1))
+        pose = poses[i]
+        for name in BEAMS:
+            if name not in tr.true_ranges:
+                continue
+            scanner, ang = BEAM_ANGLES[name]
+            ox, oy = pose.to_world(*mounts[scanner][:2])
+            r = float(tr.true_ranges[name][i])
+            hit = lid.range_min <= r <= lid.range_max
+            rr = r if hit else lid.range_max
+            a = pose.phi + ang
+            ax.plot([ox, ox + rr * math.cos(a)], [oy, oy + rr * math.sin(a)],
+                    color=_BEAM_COLOUR[name], lw=0.8, ls="-" if hit else "--", zorder=5)
+            if hit:
+                ax.plot(ox + rr * math.cos(a), oy + rr * math.sin(a), ".", ms=4,
+                        color=_BEAM_COLOUR[name], zorder=6)
+
+
+def _frame(ax: Axes, corners: FloatArray, world: World) -> None:
+    """Axis limits around the path and the obstacles (not the kerb's length), labels, legend."""
     allx = np.concatenate([corners[..., 0].ravel(), [world.start.x]])
     ally = np.concatenate([corners[..., 1].ravel(), [world.start.y]])
     for ob in world.obstacles:
@@ -233,9 +281,6 @@ def plot_trajectory(
     ax.set_ylabel("y [mm]")
     ax.grid(True, lw=0.3)
     ax.legend(loc="upper left", fontsize=7)
-    ax.set_title(title or f"outcome: {outcome.kind}  (t = {outcome.time_s:.2f} s)")
-    fig.savefig(out)
-    return out
 
 
 def plot_sensors(

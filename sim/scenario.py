@@ -185,6 +185,25 @@ def _refuse_tags_and_aliases(text: str, file: str) -> None:
 def scenario_from_text(text: str, *, file: str = "<scenario>") -> World:
     """Build a :class:`World` from scenario text (see :func:`load_scenario`)."""
     ctx = _Ctx(file)
+    doc = _parse(text, file)
+    top = ctx.mapping(doc, "the scenario")
+    ctx.keys(top, _TOP_KEYS, "the scenario")
+
+    vehicle = VehicleParams()
+    if "vehicle" in top:
+        vehicle = _vehicle(ctx, ctx.mapping(top["vehicle"], "vehicle", top, "vehicle"))
+    world = _base_world(ctx, top, vehicle)
+    if "remove" in top:
+        world = _remove(ctx, top, world)
+    if "place" in top:
+        world = _place(ctx, top, world)
+    if "add" in top:
+        world = _add(ctx, top, world, vehicle)
+    return _start_and_end(ctx, top, world)
+
+
+def _parse(text: str, file: str) -> Any:
+    """The YAML document of ``text`` (plain data only; not empty)."""
     reader = YAML(typ="rt")
     try:
         _refuse_tags_and_aliases(text, file)
@@ -201,13 +220,11 @@ def scenario_from_text(text: str, *, file: str = "<scenario>") -> World:
         raise ScenarioError(f"YAML error: {exc}", file=file) from None
     if doc is None:
         raise ScenarioError("empty scenario", file=file)
-    top = ctx.mapping(doc, "the scenario")
-    ctx.keys(top, _TOP_KEYS, "the scenario")
+    return doc
 
-    vehicle = VehicleParams()
-    if "vehicle" in top:
-        vehicle = _vehicle(ctx, ctx.mapping(top["vehicle"], "vehicle", top, "vehicle"))
 
+def _base_world(ctx: _Ctx, top: Mapping, vehicle: VehicleParams) -> World:
+    """The ``paper`` layout, or an empty world (which then needs a ``start``)."""
     world: World
     if "paper" in top:
         pm = ctx.mapping(top["paper"], "paper", top, "paper")
@@ -233,59 +250,70 @@ def scenario_from_text(text: str, *, file: str = "<scenario>") -> World:
         if "start" not in top:
             ctx.fail("a scenario without 'paper' needs 'start'", top)
         world = World((), Pose(0.0, 0.0, 0.0), math.inf, vehicle, None)
+    return world
 
-    if "remove" in top:
-        rm = top["remove"]
-        if not isinstance(rm, Sequence) or isinstance(rm, str):
-            ctx.fail("remove must be a list of names", top, "remove")
-        for i, n in enumerate(rm):
-            if not isinstance(n, str) or n not in world.names:
-                ctx.fail(f"remove: no obstacle named {n!r} (have {list(world.names)})", rm, i)
-            world = world.without(n)
 
-    if "place" in top:
-        pl = ctx.mapping(top["place"], "place", top, "place")
-        obstacles = list(world.obstacles)
-        for n, spec in pl.items():
-            if n not in world.names:
-                ctx.fail(f"place: no obstacle named {n!r} (have {list(world.names)})", pl, n)
-            sm = ctx.mapping(spec, f"place.{n}", pl, n)
-            ctx.keys(sm, {"x", "y", "heading"}, f"place.{n}")
-            i = world.names.index(n)
-            old = obstacles[i]
-            if old.kind != "vehicle":
-                ctx.fail(f"place: only vehicles can be placed, {n!r} is a {old.kind}", pl, n)
-            c = old.polygon.centroid
-            rect = shapely.get_coordinates(shapely.minimum_rotated_rectangle(old.polygon))
-            sides = sorted(float(math.dist(rect[j], rect[j + 1])) for j in range(2))
-            W, L = sides
-            poly = vehicle_polygon(
-                ctx.number(sm, "x", f"place.{n}", default=c.x),
-                ctx.number(sm, "y", f"place.{n}", default=c.y),
-                ctx.angle(sm, "heading", f"place.{n}"),
-                L,
-                W,
-            )
-            obstacles[i] = Obstacle(n, poly, old.kind)
-        world = World(tuple(obstacles), world.start, world.x_end, world.vehicle, world.layout)
+def _remove(ctx: _Ctx, top: Mapping, world: World) -> World:
+    """``remove``: drop obstacles by name."""
+    rm = top["remove"]
+    if not isinstance(rm, Sequence) or isinstance(rm, str):
+        ctx.fail("remove must be a list of names", top, "remove")
+    for i, n in enumerate(rm):
+        if not isinstance(n, str) or n not in world.names:
+            ctx.fail(f"remove: no obstacle named {n!r} (have {list(world.names)})", rm, i)
+        world = world.without(n)
+    return world
 
-    if "add" in top:
-        add = top["add"]
-        if not isinstance(add, Sequence) or isinstance(add, str):
-            ctx.fail("add must be a list of obstacles", top, "add")
-        if len(add) + len(world.obstacles) > MAX_OBSTACLES:
-            ctx.fail(f"more than {MAX_OBSTACLES} obstacles", top, "add")
-        new = []
-        seen = set(world.names)
-        for i, item in enumerate(add):
-            m = ctx.mapping(item, f"add[{i}]", add, i)
-            ob = _obstacle(ctx, m, vehicle, f"add[{i}]")
-            if ob.name in seen:
-                ctx.fail(f"duplicate obstacle name {ob.name!r}", m, "name")
-            seen.add(ob.name)
-            new.append(ob)
-        world = world.with_obstacles(*new)
 
+def _place(ctx: _Ctx, top: Mapping, world: World) -> World:
+    """``place``: move parked vehicles (centre x, y [mm], heading) keeping their size."""
+    pl = ctx.mapping(top["place"], "place", top, "place")
+    obstacles = list(world.obstacles)
+    for n, spec in pl.items():
+        if n not in world.names:
+            ctx.fail(f"place: no obstacle named {n!r} (have {list(world.names)})", pl, n)
+        sm = ctx.mapping(spec, f"place.{n}", pl, n)
+        ctx.keys(sm, {"x", "y", "heading"}, f"place.{n}")
+        i = world.names.index(n)
+        old = obstacles[i]
+        if old.kind != "vehicle":
+            ctx.fail(f"place: only vehicles can be placed, {n!r} is a {old.kind}", pl, n)
+        c = old.polygon.centroid
+        rect = shapely.get_coordinates(shapely.minimum_rotated_rectangle(old.polygon))
+        sides = sorted(float(math.dist(rect[j], rect[j + 1])) for j in range(2))
+        W, L = sides
+        poly = vehicle_polygon(
+            ctx.number(sm, "x", f"place.{n}", default=c.x),
+            ctx.number(sm, "y", f"place.{n}", default=c.y),
+            ctx.angle(sm, "heading", f"place.{n}"),
+            L,
+            W,
+        )
+        obstacles[i] = Obstacle(n, poly, old.kind)
+    return World(tuple(obstacles), world.start, world.x_end, world.vehicle, world.layout)
+
+
+def _add(ctx: _Ctx, top: Mapping, world: World, vehicle: VehicleParams) -> World:
+    """``add``: new obstacles (unique names, at most :data:`MAX_OBSTACLES` in all)."""
+    add = top["add"]
+    if not isinstance(add, Sequence) or isinstance(add, str):
+        ctx.fail("add must be a list of obstacles", top, "add")
+    if len(add) + len(world.obstacles) > MAX_OBSTACLES:
+        ctx.fail(f"more than {MAX_OBSTACLES} obstacles", top, "add")
+    new = []
+    seen = set(world.names)
+    for i, item in enumerate(add):
+        m = ctx.mapping(item, f"add[{i}]", add, i)
+        ob = _obstacle(ctx, m, vehicle, f"add[{i}]")
+        if ob.name in seen:
+            ctx.fail(f"duplicate obstacle name {ob.name!r}", m, "name")
+        seen.add(ob.name)
+        new.append(ob)
+    return world.with_obstacles(*new)
+
+
+def _start_and_end(ctx: _Ctx, top: Mapping, world: World) -> World:
+    """``start`` and ``x_end``; the end of road must lie ahead of the start."""
     if "start" in top:
         sm = ctx.mapping(top["start"], "start", top, "start")
         ctx.keys(sm, {"x", "y", "heading"}, "start")
