@@ -21,10 +21,12 @@ source: >-
 doc: >-
   Step 1 searches for a gap with SF1 and measures it with odometry against Eq. 1;
   step 2 drives on until SR1 sees the car ahead of the gap, stops at I and latches
-  d and R (Eq. 5); step 3 refuses when R < R_min, else reverses on the first arc
-  until the heading reaches asin(p / 2R) (point M); step 4 reverses on the mirror
-  arc until SR3 <= s; step 5 drives forward with straight wheels until SF3 and SR3
-  agree (centred).
+  d (the mean of SF1 at the end of the gap and SR1 at I), q = p - s and R of the S
+  planned over q (Eq. 5); step 3 refuses when R < R_min, else reverses on the first
+  arc for the arc length R asin(q / 2R) on the odometer (point M); step 4 reverses
+  on the mirror arc for the same length again, or stops early when SR3 <= s / 2
+  (a safety stop, with priority); step 5 drives forward with straight wheels until
+  SF3 and SR3 agree (centred).
 
 vehicle:                       # Table 2 of the paper [mm, rad]
   W: 260                       # width
