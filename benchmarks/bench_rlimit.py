@@ -31,13 +31,18 @@ def _count(s: z3.Solver) -> int:
     return 0
 
 
-_probe = z3.Solver()
 _orig = z3.Solver.check
+#: one probe solver per z3 context: baliza makes a context of its own per run and per
+#: geometry check, and the ``rlimit count`` statistic is cumulative per context
+_probes: dict[int, z3.Solver] = {}
 
 
-def _global_count() -> int:
-    _orig(_probe)
-    return _count(_probe)
+def _context_count(ctx: z3.Context) -> int:
+    probe = _probes.get(id(ctx))
+    if probe is None:
+        probe = _probes[id(ctx)] = z3.Solver(ctx=ctx)
+    _orig(probe)
+    return _count(probe)
 
 
 RECORD: list[tuple[int, float, str, str]] = []
@@ -46,13 +51,13 @@ BACKSTOP = float(os.environ.get("BALIZA_BACKSTOP", "0")) or None
 
 
 def _check(self: z3.Solver, *args: Any) -> z3.CheckSatResult:
-    before = _global_count()
+    before = _context_count(self.ctx)
     t0 = time.perf_counter()
     r = _orig(self, *args)
     dt = time.perf_counter() - t0
     where = " < ".join(f"{Path(f.filename).stem}:{f.lineno}" for f in traceback.extract_stack()
                        if "/verify/" in f.filename)
-    RECORD.append((_global_count() - before, dt,
+    RECORD.append((_context_count(self.ctx) - before, dt,
                    "" if r != z3.unknown else self.reason_unknown(), where))
     return r
 
@@ -60,7 +65,7 @@ def _check(self: z3.Solver, *args: Any) -> z3.CheckSatResult:
 def main() -> int:
     from baliza.rules import load
     from baliza.verify.checks import run_checks
-    from baliza.verify.solver.bmc import Options
+    from baliza.verify.solver.options import Options
 
     print(calibration_line())
     kw: dict[str, Any] = {}

@@ -14,7 +14,8 @@ operators:
 ``drop-unit``        a ``deg`` dropped (``30 deg`` -> ``30``)
 
 >>> from baliza.rules import bundled_tables
->>> text = open(bundled_tables()["paper"], encoding="utf-8").read()
+>>> from pathlib import Path
+>>> text = Path(bundled_tables()["paper"]).read_text(encoding="utf-8")
 >>> ms = mutants(text, n=5, seed=0)
 >>> len(ms), len({m.text for m in ms}) == len(ms), all(m.text != text for m in ms)
 (5, True, True)

@@ -1,9 +1,9 @@
 """Run every check on a table and collect a :class:`verify.results.Report`.
 
 Order: structural (graph, declarations) -> reachability, induction and BMC of the
-invariants (:mod:`verify.bmc`) -> guards and vacuity (:mod:`verify.guards`) ->
-partial operations (:mod:`verify.partial`) -> declared output ranges
-(:mod:`verify.outputs`) -> geometry (:mod:`verify.geometry`,
+invariants (:mod:`verify.solver.analysis`) -> guards and vacuity (:mod:`verify.solver.guards`)
+-> partial operations (:mod:`verify.solver.partial`) -> declared output ranges
+(:mod:`verify.solver.outputs`) -> geometry (:mod:`verify.geometry`,
 when that module exists) -> closed-loop search (:func:`closed_loop_results`, a hook).
 """
 
@@ -12,17 +12,20 @@ from __future__ import annotations
 import time
 from typing import Any
 
+import z3
+
 from baliza.rules.model import Table
 from baliza.verify.results import Location, Report, Result, Verdict
-from baliza.verify.solver.bmc import Analysis, Options
-from baliza.verify.solver.bmc import results as bmc_results
+from baliza.verify.solver.analysis import Analysis
+from baliza.verify.solver.analysis import results as bmc_results
+from baliza.verify.solver.options import Options
 
 
 def geometry_hook(table: Table, replay: bool = True,
                   options: Options | None = None) -> list[Result]:
     """Results of :func:`baliza.verify.geometry.geometry_results` (Eq. 1 / Eq. 5), with
     the per-query budget of ``options`` (``rlimit``, ``timeout`` backstop)."""
-    from baliza.verify.geometry.proofs import geometry_results
+    from baliza.verify.geometry import geometry_results
 
     if options is None:
         return list(geometry_results(table, replay=replay))
@@ -33,7 +36,7 @@ def geometry_hook(table: Table, replay: bool = True,
 #: Default budget of the closed-loop search of ``baliza verify``: simulations of the
 #: search phase (shrinking a counterexample may spend as many again).
 SEARCH_BUDGET = 25
-#: Space preset of that search (:data:`verify.search_space.PRESETS`).
+#: Space preset of that search (:data:`verify.closedloop.space.PRESETS`).
 SEARCH_SPACE = "paper"
 
 
@@ -63,7 +66,7 @@ def closed_loop_results(table: Table, rules: str | None = None, *,
                         space: str = SEARCH_SPACE) -> list[Result]:
     """A short closed-loop counterexample search for ``baliza verify``.
 
-    ``verify.search.search`` by the ``hypothesis`` method with ``seed``, at most
+    ``verify.closedloop.search.search`` by the ``hypothesis`` method with ``seed``, at most
     ``budget`` simulations of the search phase (and as many shrinking) over the
     ``space`` preset, attacking every property. Deterministic: the budget counts
     simulations, never seconds. ``rules`` is how the user named the table (the
@@ -126,9 +129,8 @@ def closed_loop_results(table: Table, rules: str | None = None, *,
 
 def check_results(table: Table, options: Options | None = None) -> list[Result]:
     """The results of ``baliza check``: structure, then the z3 analysis (reachability,
-    invariants, guards, vacuity, partial operations, output ranges) in a fresh z3
-    context, so that the verdicts do not depend on what ran before in the process."""
-    from baliza.verify.solver.encode import fresh_context
+    invariants, guards, vacuity, partial operations, output ranges) in a z3 context
+    of its own, so that the verdicts do not depend on what ran before in the process."""
     from baliza.verify.solver.guards import guard_results, vacuity_results
     from baliza.verify.solver.outputs import output_range_results
     from baliza.verify.solver.partial import partial_results
@@ -136,24 +138,23 @@ def check_results(table: Table, options: Options | None = None) -> list[Result]:
 
     opts = options or Options()
     results: list[Result] = list(structural_results(table))
-    with fresh_context():
-        an = Analysis(table, opts)
-        an.run()
-        results += bmc_results(an)
-        results += guard_results(table, an)
-        results += vacuity_results(table, an)
-        results += partial_results(table, an)
-        results += output_range_results(table, an)
-        del an
+    an = Analysis(table, opts, z3.Context())
+    an.run()
+    results += bmc_results(an)
+    results += guard_results(table, an)
+    results += vacuity_results(table, an)
+    results += partial_results(table, an)
+    results += output_range_results(table, an)
     return results
 
 
 def run_checks(table: Table, options: Options | None = None, *, geometry: bool = False,
                closed_loop: bool = False, rules: str | None = None,
-               search_budget: int = SEARCH_BUDGET, search_seed: int = 0) -> Report:
+               search_budget: int = SEARCH_BUDGET, search_seed: int = 0,
+               strict: bool = False) -> Report:
     """Every check of ``table`` (:func:`check_results`); ``geometry``/``closed_loop``
     add those families (``rules``, ``search_budget``, ``search_seed``: see
-    :func:`closed_loop_results`)."""
+    :func:`closed_loop_results`; ``strict``: warnings decide the verdict too)."""
     t0 = time.perf_counter()
     opts = options or Options()
     results = check_results(table, opts)
@@ -161,4 +162,4 @@ def run_checks(table: Table, options: Options | None = None, *, geometry: bool =
         results += geometry_hook(table, options=opts)
     if closed_loop:
         results += closed_loop_results(table, rules, budget=search_budget, seed=search_seed)
-    return Report(table.id, table.file, results, time.perf_counter() - t0)
+    return Report(table.id, table.file, results, time.perf_counter() - t0, strict=strict)

@@ -84,23 +84,37 @@ class Result:
 
 @dataclass(frozen=True)
 class Report:
-    """All results of one run on one table."""
+    """All results of one run on one table.
+
+    Attributes
+    ----------
+    strict : bool
+        Count results of severity ``warning`` like errors (``--strict``): a
+        violated warning makes the run violated, an unknown one inconclusive.
+    """
 
     table: str
     file: str
     results: Sequence[Result]
     seconds: float = 0.0
+    strict: bool = False
+
+    def counts(self, r: Result) -> bool:
+        """Whether ``r`` decides the verdict (severity error, or warning when strict)."""
+        return r.severity == "error" or (self.strict and r.severity == "warning")
 
     @property
     def verdict(self) -> Verdict:
-        """``violated`` if any error-severity result is violated, else ``unknown`` if
-        any result is unknown, else ``proved``."""
-        if any(r.verdict is Verdict.VIOLATED and r.severity == "error" for r in self.results):
+        """``violated`` if a deciding result (:meth:`counts`) is violated, else
+        ``unknown`` if one is unknown, else ``proved``. Results of lower severity
+        are reported and never change it."""
+        if any(r.verdict is Verdict.VIOLATED and self.counts(r) for r in self.results):
             return Verdict.VIOLATED
-        if any(r.verdict is Verdict.UNKNOWN and r.severity == "error" for r in self.results):
+        if any(r.verdict is Verdict.UNKNOWN and self.counts(r) for r in self.results):
             return Verdict.UNKNOWN
         return Verdict.PROVED
 
     @property
     def exit_code(self) -> int:
+        """0 proved, 1 violated, 3 inconclusive (the README's contract)."""
         return {Verdict.PROVED: 0, Verdict.VIOLATED: 1, Verdict.UNKNOWN: 3}[self.verdict]

@@ -32,28 +32,29 @@ def add_solver_options(p: argparse.ArgumentParser) -> None:
                    help="assume INPUT moves with the sign of the commanded speed")
     p.add_argument("--no-missing", action="store_true",
                    help="do not model missing readings (shorter witnesses, fewer behaviours)")
+    p.add_argument("--strict", action="store_true",
+                   help="warnings fail the run like errors (a violated warning exits 1, an "
+                   "unknown one 3); default: only errors decide the exit code")
     p.add_argument("--verbose", "-v", action="store_true",
                    help="text: show every result and every witness")
     p.add_argument("--ascii", action="store_true", help="text: ASCII symbols only")
 
 
 def run_checks_command(args: argparse.Namespace) -> int:
+    from baliza.commands import _options as opt
     from baliza.main import UsageError
     from baliza.rules import load
     from baliza.verify.checks import run_checks
     from baliza.verify.report import render
-    from baliza.verify.solver.bmc import Options
+    from baliza.verify.solver.options import Options
 
-    if args.depth < 1 or args.depth > 200:
-        raise UsageError("--depth must be between 1 and 200")
-    if args.timeout <= 0:
-        raise UsageError("--timeout must be positive")
-    if args.rlimit < 0:
-        raise UsageError("--rlimit must be >= 0")
-    if args.induction < 1:
-        raise UsageError("--induction must be at least 1")
-    if args.search_budget < 0:
-        raise UsageError("--search-budget must be >= 0")
+    opt.integer("depth", args.depth, lo=1, hi=200)
+    opt.number("timeout", args.timeout, positive=True, hi=86400.0)
+    opt.integer("rlimit", args.rlimit, lo=0, hi=2**32 - 1)
+    opt.integer("induction", args.induction, lo=1, hi=50)
+    opt.integer("search_budget", args.search_budget, lo=0, hi=100_000)
+    opt.integer("search_seed", args.search_seed, lo=0, hi=2**63 - 1)
+    opt.output_file("output", args.output)
     table = load(args.rules)
     if args.odometer and args.odometer not in {i.name for i in table.inputs}:
         raise UsageError(f"--odometer: no input named '{args.odometer}'")
@@ -64,7 +65,7 @@ def run_checks_command(args: argparse.Namespace) -> int:
     report = run_checks(table, opts, geometry=args.geometry,
                         closed_loop=args.geometry and args.search_budget > 0,
                         rules=args.rules, search_budget=args.search_budget,
-                        search_seed=args.search_seed)
+                        search_seed=args.search_seed, strict=args.strict)
     kw: dict[str, Any] = {}
     if args.format == "text":
         enc = getattr(sys.stdout, "encoding", None) or "ascii"

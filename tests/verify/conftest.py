@@ -15,7 +15,7 @@ from baliza.rules.model import Table
 from baliza.verify import checks
 from baliza.verify.checks import run_checks
 from baliza.verify.results import Report, Result
-from baliza.verify.solver.bmc import Options
+from baliza.verify.solver.options import Options
 
 #: Per-query budget of the tests (z3 resource units): deterministic like the
 #: default (``verify.budget.DEFAULT_RLIMIT``) but smaller, so that the queries that

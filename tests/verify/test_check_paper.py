@@ -67,7 +67,7 @@ def test_paper_overall(paper_report: Report) -> None:
 def test_paper_witness_traces_replay(paper_report: Report) -> None:
     """Every reachability witness is an engine trace ending in its state."""
     from baliza.rules import load
-    from baliza.verify.solver.bmc import replay
+    from baliza.verify.solver.replay import replay
 
     table = load("paper")
     for r in paper_report.results:

@@ -17,7 +17,8 @@ import pytest
 
 from baliza.rules import load
 from baliza.verify.results import Verdict
-from baliza.verify.solver.bmc import invariant_prop, replay
+from baliza.verify.solver.properties import invariant_prop
+from baliza.verify.solver.replay import replay
 
 DEFECTS = sorted((Path(__file__).parent.parent / "data" / "defects").glob("*.yaml"))
 EXPECT = re.compile(r"^# expect: (\S+) (\d+)\s*$", re.M)

@@ -13,13 +13,13 @@ import z3
 
 from baliza.rules import load, load_text
 from baliza.rules.model import Table
-from baliza.verify.geometry import plane
-from baliza.verify.geometry.proofs import (
+from baliza.verify.geometry import (
     PAPER_MARGIN,
     GeometryConfig,
     feasibility_boundary,
     geometry_results,
     maneuver_at,
+    plane,
 )
 from baliza.verify.results import Result, Verdict
 

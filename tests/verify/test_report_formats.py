@@ -100,13 +100,13 @@ def test_sarif_relative_uris_resolve_from_the_root(paper_report: Report) -> None
 
     data = json.loads(rep.to_sarif(paper_report))
     run = data["runs"][0]
-    base = run["originalUriBaseIds"][rep.SRCROOT]["uri"]
+    base = run["originalUriBaseIds"][sarif.SRCROOT]["uri"]
     assert base.startswith("file://") and base.endswith("/")
     root = Path(unquote(urlparse(base).path))
     for res in run["results"]:
         art = res["locations"][0]["physicalLocation"]["artifactLocation"]
         assert art["uri"] == "rules/tables/paper.yaml"
-        assert art["uriBaseId"] == rep.SRCROOT
+        assert art["uriBaseId"] == sarif.SRCROOT
         assert (root / art["uri"]).is_file()
     assert (Path.cwd() / "rules/tables/paper.yaml").samefile(root / "rules/tables/paper.yaml")
     assert sarif._artifact("/abs/dir/a b.yaml") == {"uri": "file:///abs/dir/a%20b.yaml"}

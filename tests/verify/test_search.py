@@ -292,7 +292,7 @@ def test_noisy_faulty_counterexample_replays_bit_for_bit(
 
 
 def test_refusal_bound_agrees_with_the_geometry_module(paper: Table) -> None:
-    geometry = pytest.importorskip("baliza.verify.geometry.proofs")
+    geometry = pytest.importorskip("baliza.verify.geometry")
     boundary = geometry.feasibility_boundary(paper, [65.0])
     assert PropertyJudge(paper).needed_gap(65.0) == pytest.approx(float(boundary.p_star[0]),
                                                                  abs=1e-3)

@@ -30,6 +30,7 @@ def summary(report: Report) -> dict[str, int]:
         "unknown": sum(r.verdict is Verdict.UNKNOWN for r in rs),
         "errors": sum(r.verdict is Verdict.VIOLATED and r.severity == "error" for r in rs),
         "warnings": sum(r.verdict is Verdict.VIOLATED and r.severity == "warning" for r in rs),
+        "notes": sum(r.verdict is Verdict.VIOLATED and r.severity == "info" for r in rs),
         "inconclusive": sum(r.verdict is Verdict.UNKNOWN and r.severity == "error" for r in rs),
     }
 

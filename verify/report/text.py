@@ -19,6 +19,16 @@ _ASCII = {Verdict.PROVED: "+", Verdict.VIOLATED: "x", Verdict.UNKNOWN: "?"}
 
 _SYMBOLS = {Verdict.PROVED: "✓", Verdict.VIOLATED: "✗", Verdict.UNKNOWN: "?"}
 _ASCII = {Verdict.PROVED: "+", Verdict.VIOLATED: "x", Verdict.UNKNOWN: "?"}
+#: an info result that found its fact (an implicit stay the table intends, a note):
+#: reported, never a failure, so it does not wear the mark of a violation
+_NOTE, _NOTE_ASCII = "•", "i"
+
+
+def _mark(r: Result, ascii_only: bool) -> tuple[str, str]:
+    """The symbol and the word of a result's line."""
+    if r.verdict is Verdict.VIOLATED and r.severity == "info":
+        return (_NOTE_ASCII if ascii_only else _NOTE), "note"
+    return (_ASCII if ascii_only else _SYMBOLS)[r.verdict], r.verdict.value
 
 
 def _fmt(v: Any) -> str:
@@ -62,20 +72,23 @@ def trace_table(rows: Sequence[Mapping[str, Any]], ascii_only: bool = False) -> 
 
 def to_text(report: Report, *, verbose: bool = False, ascii_only: bool = False) -> str:
     """The report for a terminal (see the module docstring)."""
-    sym = _ASCII if ascii_only else _SYMBOLS
     out = [f"baliza: table {report.table} ({report.file})", ""]
+    hidden = 0
     groups: dict[str, list[Result]] = {}
     for r in report.results:
         groups.setdefault(group(r.kind), []).append(r)
     for g, rs in groups.items():
         title = KIND_TITLES.get(g, g)
         out.append(f"== {title} ==")
+        hidden_here = 0
         for r in rs:
             quiet = r.verdict is Verdict.PROVED and not verbose
             if quiet and r.severity != "error" and g in ("structure",):
+                hidden_here += 1
                 continue
-            sev = "" if r.verdict is Verdict.PROVED else f" [{r.severity}]"
-            out.append(f" {sym[r.verdict]} {r.verdict.value:8s} {r.id}{sev}")
+            mark, word = _mark(r, ascii_only)
+            sev = "" if r.verdict is Verdict.PROVED or word == "note" else f" [{r.severity}]"
+            out.append(f" {mark} {word:8s} {r.id}{sev}")
             loc = where(r)
             out.append(f"     {loc + ': ' if loc else ''}{r.message}")
             show = r.witness and (r.verdict is not Verdict.PROVED or verbose)
@@ -94,10 +107,32 @@ def to_text(report: Report, *, verbose: bool = False, ascii_only: bool = False) 
                     out.append(f"       at: state {w['state']}; registers "
                                f"{_kv(w.get('registers'), ascii_only)}; inputs "
                                f"{_kv(w.get('inputs'), ascii_only)}")
+        if hidden_here:
+            out.append(f"   ({hidden_here} more proved, not shown; -v shows every result)")
+            hidden += hidden_here
         out.append("")
-    s = summary(report)
-    out.append(f"{s['results']} results: {s['proved']} proved, {s['violated']} violated "
-               f"({s['errors']} errors, {s['warnings']} warnings), {s['unknown']} unknown "
-               f"({s['inconclusive']} inconclusive errors) in {report.seconds:.2f} s "
-               f"-- verdict: {report.verdict.value.upper()}")
+    out.append(summary_line(report))
     return "\n".join(out) + "\n"
+
+
+def summary_line(report: Report) -> str:
+    """Counts of every verdict and severity, the verdict and the exit code, in one line.
+
+    The verdict and the exit code are :attr:`Report.verdict` and
+    :attr:`Report.exit_code`: only results of severity ``error`` decide them
+    (``warning`` too with ``--strict``); the others are counted here so that
+    nothing is left out.
+    """
+    s = summary(report)
+    line = (f"{s['results']} results: {s['proved']} proved, {s['violated']} violated "
+            f"({s['errors']} errors, {s['warnings']} warnings, {s['notes']} notes), "
+            f"{s['unknown']} unknown ({s['inconclusive']} errors, "
+            f"{s['unknown'] - s['inconclusive']} warnings or notes) in {report.seconds:.2f} s "
+            f"-- verdict: {report.verdict.value.upper()} (exit {report.exit_code})")
+    reported = sum(r.verdict is not Verdict.PROVED and not report.counts(r)
+                   for r in report.results)
+    if report.verdict is Verdict.PROVED and reported:
+        line += (f"; {reported} {'result is' if reported == 1 else 'results are'} reported "
+                 "without failing the run" + ("" if report.strict else
+                                              " (--strict makes warnings fail it)"))
+    return line

@@ -1,7 +1,9 @@
-"""Rule expressions as z3 terms: exact where possible, soundly abstracted otherwise.
+"""Rule expressions as z3 terms: the one translator, exact where possible, soundly
+abstracted otherwise.
 
 A :class:`Ctx` compiles :class:`rules.expr.Expr` trees into z3 ``Real``/``Bool``
-terms for one family of queries. Besides the term it records
+terms for one family of queries, every term in its z3 context
+(:attr:`Ctx.z3ctx`). Besides the term it records
 
 * **side conditions** (:attr:`Ctx.side`): facts that hold for every value of the
   fresh variables it introduced (definitions of ``sqrt`` roots, range and
@@ -30,23 +32,30 @@ Encodings
 ``abs``, ``min``, ``max``, ``a if c else b``
     ``If`` terms (exact).
 ``sin cos tan asin acos atan atan2``
-    a fresh variable with sound lemmas: ranges (``atan`` in (-pi/2, pi/2),
-    ``asin`` in [-pi/2, pi/2] ...), sign (``sign atan x = sign x``), magnitude
-    (``|atan x| <= |x|``, ``|asin x| >= |x|``, ``|sin x| <= |x|``), functional
-    consistency and monotonicity between every two applications of the same
-    function, and inverse lemmas between ``atan``/``tan``, ``asin``/``sin`` and
-    ``acos``/``cos`` applications (``x <= tan t -> atan x <= t`` for ``t`` in
-    (-pi/2, pi/2)). When the argument is a constant, the value is also enclosed
-    in ``[v - delta, v + delta]`` around the float value ``v`` with a relative
-    ``delta`` of :data:`ENCLOSURE_REL` -- this assumes the C library's result and
-    the float rounding of the argument are within that bound (an approximation,
-    recorded in :attr:`Ctx.abstractions`).
+    a fresh variable with sound lemmas (:mod:`verify.solver.lemmas`): ranges
+    (``atan`` in (-pi/2, pi/2), ``asin`` in [-pi/2, pi/2] ...), sign (``sign atan
+    x = sign x``), magnitude (``|atan x| <= |x|``, ``|asin x| >= |x|``, ``|sin x|
+    <= |x|``), functional consistency and monotonicity between every two
+    applications of the same function, and inverse lemmas between
+    ``atan``/``tan``, ``asin``/``sin`` and ``acos``/``cos`` applications (``x <=
+    tan t -> atan x <= t`` for ``t`` in (-pi/2, pi/2)). When the argument is a
+    constant, the value is also enclosed in ``[v - delta, v + delta]`` around the
+    float value ``v`` with a relative ``delta`` of :data:`lemmas.ENCLOSURE_REL` --
+    this assumes the C library's result and the float rounding of the argument
+    are within that bound (an approximation, recorded in :attr:`Ctx.abstractions`).
 ``pi``
     a variable enclosed between two 18-digit rationals around pi (sound).
 constants (vehicle, params, derived)
     a rational equal to the float value when the defining expression is
     rational arithmetic on literals; otherwise a variable equal to its
     (compiled) definition and enclosed around its float value.
+
+Exact trigonometry (``exact_trig=True``)
+----------------------------------------
+For the geometry of the maneuver the same translator keeps angles as (sin, cos)
+pairs and eliminates the trigonometric functions exactly instead; what is
+recorded then is :attr:`Ctx.valid` (where the translation is defined and exact)
+and :attr:`Ctx.side_defined` -- see :mod:`verify.solver.angles`.
 
 The real-valued semantics differs from the engine's floats by rounding; proofs
 are about the reals, witnesses are confirmed in floats.
@@ -55,9 +64,7 @@ are about the reals, witnesses are confirmed in floats.
 from __future__ import annotations
 
 import math
-import sys
-from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any
@@ -77,61 +84,13 @@ from baliza.rules.expr import (
     Unary,
 )
 from baliza.rules.model import Table
+from baliza.verify.solver import lemmas
+from baliza.verify.solver.angles import Ang, ExactTrig, Unsupported
+from baliza.verify.solver.lemmas import LemmaTrig
+from baliza.verify.solver.numerals import rational
 
-#: Relative half-width of the enclosure of a transcendental value at a constant argument.
-ENCLOSURE_REL = 1e-9
-
-#: Rational enclosure of pi (strings: z3 values are made in the current context).
-PI_LO = "3.14159265358979323"
-PI_HI = "3.14159265358979324"
-
-
-@contextmanager
-def fresh_context() -> Iterator[z3.Context]:
-    """Make a new z3 context the default one (``ctx=None``) inside the block.
-
-    z3 numbers the terms of a context in creation order and its heuristics break
-    ties by those numbers, so in the shared global context the model found (and
-    whether a query fits its ``rlimit``) would depend on which tables were analysed
-    before in the same process. A fresh context per run makes every verdict a
-    function of the table and the options only. Terms made inside must not be
-    mixed with terms made outside (module-level z3 values of other modules).
-    """
-    core: Any = sys.modules["z3.z3"]
-    saved = core._main_ctx
-    ctx = z3.Context()
-    core._main_ctx = ctx
-    try:
-        yield ctx
-    finally:
-        core._main_ctx = saved
-
-
-def rational(value: float) -> z3.ArithRef:
-    """The exact rational value of a float as a z3 real."""
-    fr = Fraction(value)
-    return z3.RealVal(f"{fr.numerator}/{fr.denominator}") if fr.denominator != 1 else \
-        z3.RealVal(fr.numerator)
-
-
-def to_float(val: Any) -> float:
-    """A float for a z3 numeral (rational or algebraic) from a model."""
-    if z3.is_true(val):
-        return 1.0
-    if z3.is_false(val):
-        return 0.0
-    if z3.is_int_value(val):
-        return float(val.as_long())
-    if z3.is_rational_value(val):
-        return float(Fraction(val.numerator_as_long(), val.denominator_as_long()))
-    if z3.is_algebraic_value(val):
-        approx = val.approx(24)
-        return float(Fraction(approx.numerator_as_long(), approx.denominator_as_long()))
-    # an uninterpreted or unevaluated term: no value constrained
-    try:
-        return float(str(val))
-    except ValueError:
-        return 0.0
+#: A compiled value: a z3 real, a z3 Boolean, or (exact trigonometry) an :class:`Ang`.
+Value = Any
 
 
 @dataclass(frozen=True)
@@ -145,15 +104,15 @@ class Obligation:
     expr: Expr
 
 
-@dataclass
-class _App:
-    func: str
-    args: tuple[z3.ArithRef, ...]
-    var: z3.ArithRef
+_COMPARE: dict[str, Callable[[Any, Any], z3.BoolRef]] = {
+    "<": lambda x, y: x < y, "<=": lambda x, y: x <= y,
+    ">": lambda x, y: x > y, ">=": lambda x, y: x >= y,
+    "==": lambda x, y: x == y, "!=": lambda x, y: x != y,
+}
 
 
 @dataclass
-class Ctx:
+class Ctx(LemmaTrig, ExactTrig):
     """Compilation context for one family of z3 queries (see the module docstring).
 
     Parameters
@@ -162,61 +121,84 @@ class Ctx:
         The table whose constants (vehicle, params, derived) are compiled.
     prefix : str
         Prefix of the fresh variable names (so that several contexts may share a solver).
+    z3ctx : z3.Context
+        The z3 context every term is made in (a new one by default). All the
+        translators and solvers of one run share one context, made for that run:
+        z3 numbers terms in creation order and breaks ties by those numbers, so a
+        context of its own makes every verdict a function of the table and the
+        options only, never of what ran before in the process.
+    exact_trig : bool
+        Angles as (sin, cos) pairs instead of abstracted trigonometric functions
+        (the geometry; see the module docstring).
+
+    Attributes (``exact_trig``)
+    ---------------------------
+    side_defined : list of z3.BoolRef
+        The defining constraints of :attr:`side` in the form that holds where the
+        operation is defined (assert them in queries restricted to points where
+        :attr:`valid` has been shown).
+    valid : list of (str, z3.BoolRef)
+        Conditions under which the translated expressions are defined and the
+        angle comparisons exact; the caller must show they hold.
+    approximations : set of str
+        Float evaluations used (trig of constants).
     """
 
     table: Table
     prefix: str = ""
+    z3ctx: z3.Context = field(default_factory=z3.Context)
+    exact_trig: bool = False
     side: list[z3.BoolRef] = field(default_factory=list)
     obligations: list[Obligation] = field(default_factory=list)
     abstractions: set[str] = field(default_factory=set)
-    _apps: list[_App] = field(default_factory=list)
+    side_defined: list[z3.BoolRef] = field(default_factory=list)
+    valid: list[tuple[str, z3.BoolRef]] = field(default_factory=list)
+    approximations: set[str] = field(default_factory=set)
+    atoms: list[Ang] = field(default_factory=list)
+    _apps: list[lemmas.App] = field(default_factory=list)
     _consts: dict[str, z3.ArithRef] = field(default_factory=dict)
     _fresh: int = 0
     _record: bool = True
     _pi: z3.ArithRef | None = None
+    _rad: dict[int, Ang] = field(default_factory=dict)
+    _keep: list[Ang] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        #: the float constants of the table (the exact mode's values of names)
+        self.constants: Mapping[str, float] = self.table.constants
 
     # -- names -------------------------------------------------------------------
 
     def fresh(self, base: str) -> z3.ArithRef:
+        """A fresh real named ``<prefix><base>!<n>`` (``.<n>`` with exact trigonometry)."""
         self._fresh += 1
-        return z3.Real(f"{self.prefix}{base}!{self._fresh}")
+        sep = "." if self.exact_trig else "!"
+        return z3.Real(f"{self.prefix}{base}{sep}{self._fresh}", self.z3ctx)
 
-    @property
-    def pi(self) -> z3.ArithRef:
-        if self._pi is None:
-            self._pi = z3.Real(f"{self.prefix}pi")
-            self.side.append(z3.And(z3.RealVal(PI_LO) < self._pi, self._pi < z3.RealVal(PI_HI)))
-        return self._pi
+    def add(self, fact: z3.BoolRef, when: z3.BoolRef | None = None) -> None:
+        """Record a defining constraint ``fact`` that holds wherever ``when`` does."""
+        self.side_defined.append(fact)
+        self.side.append(fact if when is None else z3.Implies(when, fact))
 
-    def const(self, name: str) -> z3.ArithRef:
-        """The term of a table constant (vehicle, param or derived) or ``pi``/``deg``."""
-        if name == "pi":
-            return self.pi
-        if name == "deg":
-            return self.pi / 180
-        if name in self._consts:
-            return self._consts[name]
-        decl = next((c for c in self.table.constants_decl if c.name == name), None)
-        if decl is None:
-            raise KeyError(name)
-        record, self._record = self._record, False
-        try:
-            term = self.num(decl.expr, {})
-        finally:
-            self._record = record
-        term = z3.simplify(term)
-        if z3.is_rational_value(term):
-            # rational arithmetic on literals: use the float the engine uses, exactly
-            out = rational(decl.value)
+    def define(self, base: str, term: z3.ArithRef) -> z3.ArithRef:
+        """A fresh variable equal to ``term`` (a top-level division is multiplied out)."""
+        v = self.fresh(base)
+        if z3.is_div(term):
+            num, den = term.arg(0), term.arg(1)
+            self.add(v * den == num, den != 0)
+            self.valid.append((f"{base}: division by zero", den != 0))
         else:
-            out = z3.Real(f"{self.prefix}{name}")
-            self.side.append(out == term)
-            self.side.extend(_enclose(out, decl.value))
-            self.abstractions.add(f"constant {name} enclosed around its float value")
-        self._consts[name] = out
-        return out
+            self.add(v == term)
+        return v
 
-    # -- obligations ---------------------------------------------------------------
+    def _name(self, e: Name, env: Mapping[str, Value]) -> Value:
+        if self.exact_trig:
+            return self._exact_name(e, env)
+        if e.kind == "const" or (e.kind == "param" and e.id not in env):
+            return self.const(e.id)
+        return env[e.id]
+
+    # -- definedness ---------------------------------------------------------------
 
     def _oblige(self, op: str, when: z3.BoolRef, ok: z3.BoolRef, e: Expr) -> None:
         if self._record:
@@ -224,273 +206,162 @@ class Ctx:
 
     # -- compilation ---------------------------------------------------------------
 
-    def num(self, e: Expr, env: Mapping[str, z3.ArithRef],
-            when: z3.BoolRef | None = None) -> z3.ArithRef:
-        """Compile a numeric expression; ``when`` is the condition under which it is evaluated."""
-        w = z3.BoolVal(True) if when is None else when
-        return self._num(e, env, w)
+    def num(self, e: Expr, env: Mapping[str, Value], when: z3.BoolRef | None = None) -> Value:
+        """Compile a numeric expression (a z3 real, or an :class:`Ang` with exact
+        trigonometry); ``when`` is the condition under which it is evaluated."""
+        out = self._val(e, env, self._when(when))
+        if isinstance(out, z3.BoolRef):
+            self._mismatch(f"expected a number in '{e}'")
+        return out
 
-    def bool(self, e: Expr, env: Mapping[str, z3.ArithRef],
+    def real(self, e: Expr, env: Mapping[str, Value]) -> z3.ArithRef:
+        """Compile a numeric expression that must not be an angle."""
+        out = self.num(e, env)
+        if isinstance(out, Ang):
+            raise Unsupported(f"'{e}' is an angle; the geometry needs its sine or tangent")
+        return out
+
+    def bool(self, e: Expr, env: Mapping[str, Value],
              when: z3.BoolRef | None = None) -> z3.BoolRef:
         """Compile a condition; ``when`` is the condition under which it is evaluated."""
-        w = z3.BoolVal(True) if when is None else when
-        return self._bool(e, env, w)
+        out = self._val(e, env, self._when(when))
+        if not isinstance(out, z3.BoolRef):
+            self._mismatch(f"expected a condition in '{e}'")
+        return out
 
-    def _name(self, e: Name, env: Mapping[str, z3.ArithRef]) -> z3.ArithRef:
-        if e.kind == "const" or (e.kind == "param" and e.id not in env):
-            return self.const(e.id)
-        return env[e.id]
+    def _when(self, when: z3.BoolRef | None) -> z3.BoolRef | None:
+        # the condition threaded through the compilation (``w``): None exactly with
+        # exact trigonometry, which records validity conditions, not where they are
+        # evaluated
+        if self.exact_trig:
+            return None
+        return z3.BoolVal(True, self.z3ctx) if when is None else when
 
-    def _num(self, e: Expr, env: Mapping[str, z3.ArithRef], w: z3.BoolRef) -> z3.ArithRef:
+    def _mismatch(self, what: str) -> None:
+        raise Unsupported(what) if self.exact_trig else TypeError(what)
+
+    def _val(self, e: Expr, env: Mapping[str, Value], w: z3.BoolRef | None) -> Value:
         if isinstance(e, Num):
-            return rational(e.value)
+            return rational(e.value, self.z3ctx)
+        if isinstance(e, BoolLit):
+            return z3.BoolVal(e.value, self.z3ctx)
         if isinstance(e, Name):
             return self._name(e, env)
         if isinstance(e, Unary):
-            return -self._num(e.operand, env, w)
+            a = self._val(e.operand, env, w)
+            return z3.Not(a) if e.op == "not" else -a
         if isinstance(e, Binary):
-            a = self._num(e.left, env, w)
-            if e.op == "**":
-                assert isinstance(e.right, Num)
-                if e.right.value == 0.5:
-                    return self._sqrt(a, w, e)
-                n = int(e.right.value)
-                out: z3.ArithRef = z3.RealVal(1)
-                for _ in range(n):
-                    out = a if out.eq(z3.RealVal(1)) else out * a
-                return out
-            b = self._num(e.right, env, w)
-            if e.op == "+":
-                return a + b
-            if e.op == "-":
-                return a - b
-            if e.op == "*":
-                return a * b
-            self._oblige("division", w, b != 0, e)
-            return a / b
-        if isinstance(e, Cond):
-            t = self._bool(e.test, env, w)
-            return z3.If(t, self._num(e.body, env, z3.And(w, t)),
-                         self._num(e.orelse, env, z3.And(w, z3.Not(t))))
-        if isinstance(e, Call):
-            args = [self._num(a, env, w) for a in e.args]
-            return self._call(e, args, w)
-        raise TypeError(f"not a number: {type(e).__name__}")
-
-    def _bool(self, e: Expr, env: Mapping[str, z3.ArithRef], w: z3.BoolRef) -> z3.BoolRef:
-        if isinstance(e, BoolLit):
-            return z3.BoolVal(e.value)
-        if isinstance(e, Unary):
-            return z3.Not(self._bool(e.operand, env, w))
+            return self._binary(e, env, w)
         if isinstance(e, Compare):
-            a, b = self._num(e.left, env, w), self._num(e.right, env, w)
-            ops: dict[str, Callable[[Any, Any], z3.BoolRef]] = {
-                "<": lambda x, y: x < y, "<=": lambda x, y: x <= y,
-                ">": lambda x, y: x > y, ">=": lambda x, y: x >= y,
-                "==": lambda x, y: x == y, "!=": lambda x, y: x != y,
-            }
-            return ops[e.op](a, b)
+            return self._compare(e, env, w)
         if isinstance(e, BoolOp):
-            parts: list[z3.BoolRef] = []
-            for v in e.values:
-                # short-circuit: the i-th operand is evaluated only if the ones before
-                # it did not decide the result
-                if e.op == "and":
-                    cond = z3.And(w, *parts) if parts else w
-                else:
-                    cond = z3.And(w, *[z3.Not(p) for p in parts]) if parts else w
-                parts.append(self._bool(v, env, cond))
-            return z3.And(*parts) if e.op == "and" else z3.Or(*parts)
+            return self._boolop(e, env, w)
         if isinstance(e, Cond):
-            t = self._bool(e.test, env, w)
-            return z3.If(t, self._bool(e.body, env, z3.And(w, t)),
-                         self._bool(e.orelse, env, z3.And(w, z3.Not(t))))
-        raise TypeError(f"not a condition: {type(e).__name__}")
+            return self._cond(e, env, w)
+        if isinstance(e, Call):
+            return self._call(e, env, w)
+        raise Unsupported(f"unknown expression node {type(e).__name__}")
 
-    def _sqrt(self, x: z3.ArithRef, w: z3.BoolRef, e: Expr) -> z3.ArithRef:
+    def _binary(self, e: Binary, env: Mapping[str, Value], w: z3.BoolRef | None) -> Value:
+        a = self._val(e.left, env, w)
+        if e.op == "**" and not self.exact_trig:
+            return self._power(e, a, w)
+        b = self._val(e.right, env, w)
+        if isinstance(a, Ang) or isinstance(b, Ang):
+            return self._angle_binary(e, a, b, w)
+        return self._arith(e, a, b, w)
+
+    def _arith(self, e: Binary, a: Any, b: Any, w: z3.BoolRef | None) -> Value:
+        if e.op == "+":
+            return a + b
+        if e.op == "-":
+            return a - b
+        if e.op == "*":
+            return a * b
+        if e.op == "/":
+            if w is None:  # exact trigonometry: a validity condition
+                self.valid.append((f"division by zero in '{e}'", b != 0))
+            else:
+                self._oblige("division", w, b != 0, e)
+            return a / b
+        return self._power(e, a, w)
+
+    def _power(self, e: Binary, a: z3.ArithRef, w: z3.BoolRef | None) -> z3.ArithRef:
+        assert isinstance(e.right, Num)
+        if e.right.value == 0.5:
+            return self._sqrt(a, w, e)
+        n = int(e.right.value)
+        one = z3.RealVal(1, self.z3ctx)
+        out: z3.ArithRef = one
+        if self.exact_trig:
+            for _ in range(n):
+                out = out * a
+            return z3.simplify(out) if n == 0 else out
+        for _ in range(n):
+            out = a if out.eq(one) else out * a
+        return out
+
+    def _compare(self, e: Compare, env: Mapping[str, Value], w: z3.BoolRef | None) -> z3.BoolRef:
+        a, b = self._val(e.left, env, w), self._val(e.right, env, w)
+        if isinstance(a, Ang) or isinstance(b, Ang):
+            a, b = self._angle_compare(e, a, b)
+        return _COMPARE[e.op](a, b)
+
+    def _boolop(self, e: BoolOp, env: Mapping[str, Value], w: z3.BoolRef | None) -> z3.BoolRef:
+        parts: list[z3.BoolRef] = []
+        for v in e.values:
+            if w is None:
+                parts.append(self.bool(v, env))
+                continue
+            # short-circuit: the i-th operand is evaluated only if the ones before
+            # it did not decide the result
+            if e.op == "and":
+                cond = z3.And(w, *parts) if parts else w
+            else:
+                cond = z3.And(w, *[z3.Not(p) for p in parts]) if parts else w
+            parts.append(self._val(v, env, cond))
+        return z3.And(*parts, self.z3ctx) if e.op == "and" else z3.Or(*parts, self.z3ctx)
+
+    def _cond(self, e: Cond, env: Mapping[str, Value], w: z3.BoolRef | None) -> Value:
+        if w is None:
+            return self._exact_cond(e, env)
+        t = self._val(e.test, env, w)
+        return z3.If(t, self._val(e.body, env, z3.And(w, t)),
+                     self._val(e.orelse, env, z3.And(w, z3.Not(t))))
+
+    def _sqrt(self, x: z3.ArithRef, w: z3.BoolRef | None, e: Expr) -> z3.ArithRef:
+        if w is None:
+            return self._exact_sqrt(x)
         self._oblige("sqrt", w, x >= 0, e)
         if z3.is_rational_value(z3.simplify(x)):
             v = float(Fraction(str(z3.simplify(x))))
             if v >= 0 and math.isqrt(int(v)) ** 2 == v and v == int(v):
-                return z3.RealVal(math.isqrt(int(v)))
+                return z3.RealVal(math.isqrt(int(v)), self.z3ctx)
         q = self.fresh("sqrt")
         self.side.append(z3.Implies(x >= 0, z3.And(q >= 0, q * q == x)))
         return q
 
-    def _call(self, e: Call, args: list[z3.ArithRef], w: z3.BoolRef) -> z3.ArithRef:
+    def _call(self, e: Call, env: Mapping[str, Value], w: z3.BoolRef | None) -> Value:
         f = e.func
+        args = [self._val(a, env, w) for a in e.args]
         if f == "abs":
-            return z3.If(args[0] >= 0, args[0], -args[0])
+            a = args[0]
+            if isinstance(a, Ang):
+                return Ang(z3.If(a.s >= 0, a.s, -a.s), a.c)
+            return z3.If(a >= 0, a, -a)
         if f in ("min", "max"):
+            if any(isinstance(a, Ang) for a in args):
+                raise Unsupported(f"'{e}': min/max of angles")
             acc = args[0]
             for a in args[1:]:
                 acc = z3.If(a < acc, a, acc) if f == "min" else z3.If(a > acc, a, acc)
             return acc
+        if self.exact_trig:
+            return self._exact_call(e, args)
         if f == "sqrt":
             return self._sqrt(args[0], w, e)
         if f in ("asin", "acos"):
+            assert w is not None
             x = args[0]
             self._oblige(f, w, z3.And(x >= -1, x <= 1), e)
         return self._transcendental(e, args)
-
-    def _transcendental(self, e: Call, args: list[z3.ArithRef]) -> z3.ArithRef:
-        f = e.func
-        for app in self._apps:  # the same application twice: one variable
-            if app.func == f and all(a.eq(b) for a, b in zip(app.args, args, strict=True)):
-                return app.var
-        y = self.fresh(f)
-        x = args[0]
-        pi = self.pi
-        half = pi / 2
-        lem: list[z3.BoolRef] = []
-        if f == "atan":
-            lem += [y > -half, y < half, (x > 0) == (y > 0), (x < 0) == (y < 0),
-                    z3.If(x >= 0, y <= x, y >= x),
-                    # concavity on [0, 1]: atan lies above its chord pi/4 * x there
-                    z3.Implies(z3.And(x >= 0, x <= 1), y >= pi / 4 * x),
-                    z3.Implies(z3.And(x <= 0, x >= -1), y <= pi / 4 * x)]
-        elif f == "asin":
-            dom = z3.And(x >= -1, x <= 1)
-            lem += [z3.Implies(dom, z3.And(y >= -half, y <= half, (x > 0) == (y > 0),
-                                           (x < 0) == (y < 0), z3.If(x >= 0, y >= x, y <= x),
-                                           # convexity on [0, 1]: the chord bounds asin
-                                           z3.If(x >= 0, y <= half * x, y >= half * x)))]
-        elif f == "acos":
-            dom = z3.And(x >= -1, x <= 1)
-            lem += [z3.Implies(dom, z3.And(y >= 0, y <= pi, (x == 1) == (y == 0),
-                                           (x > 0) == (y < half), (x < 0) == (y > half)))]
-        elif f == "sin":
-            lem += [y >= -1, y <= 1, z3.If(x >= 0, y <= x, y >= x),
-                    z3.Implies(z3.And(x >= 0, x <= pi), y >= 0),
-                    z3.Implies(z3.And(x <= 0, x >= -pi), y <= 0)]
-        elif f == "cos":
-            lem += [y >= -1, y <= 1, z3.Implies(z3.And(x >= -half, x <= half), y >= 0),
-                    y >= 1 - x * x / 2]
-        elif f == "tan":
-            inside = z3.And(x > -half, x < half)
-            lem += [z3.Implies(inside, z3.And((x > 0) == (y > 0), (x < 0) == (y < 0),
-                                              z3.If(x >= 0, y >= x, y <= x)))]
-        elif f == "atan2":
-            a, b = args
-            lem += [y >= -pi, y <= pi, z3.Implies(a > 0, y > 0), z3.Implies(a < 0, y < 0),
-                    z3.Implies(z3.And(a == 0, b > 0), y == 0)]
-        value = _constant_value(e, self.table)
-        if value is not None:
-            lem += _enclose(y, value)
-            self.abstractions.add(f"{f}({', '.join(str(a) for a in e.args)}) enclosed "
-                                  "around its float value")
-        else:
-            self.abstractions.add(f"{f} abstracted by range/monotonicity lemmas")
-        # consistency / monotonicity with earlier applications of the same function
-        for app in self._apps:
-            if app.func == f:
-                same = z3.And(*[a == b for a, b in zip(app.args, args, strict=True)])
-                lem.append(z3.Implies(same, app.var == y))
-                if f in ("atan", "asin", "tan", "acos"):
-                    xo = app.args[0]
-                    ok = _mono_domain(f, x, xo, half)
-                    if f == "acos":
-                        lem.append(z3.Implies(z3.And(ok, x < xo), y > app.var))
-                    else:
-                        lem.append(z3.Implies(z3.And(ok, x < xo), y < app.var))
-                        lem.append(z3.Implies(z3.And(ok, x > xo), y > app.var))
-                    if f == "acos":
-                        lem.append(z3.Implies(z3.And(ok, x > xo), y < app.var))
-            lem.extend(_inverse_lemmas(f, args, y, app, half, pi))
-        self._apps.append(_App(f, tuple(args), y))
-        self.side.extend(lem)
-        return y
-
-
-def _mono_domain(f: str, x: z3.ArithRef, xo: z3.ArithRef, half: z3.ArithRef) -> z3.BoolRef:
-    if f in ("asin", "acos"):
-        return z3.And(x >= -1, x <= 1, xo >= -1, xo <= 1)
-    if f == "tan":
-        return z3.And(x > -half, x < half, xo > -half, xo < half)
-    return z3.BoolVal(True)
-
-
-_INVERSE = {"atan": "tan", "asin": "sin", "acos": "cos"}
-
-
-def _inverse_lemmas(f: str, args: list[z3.ArithRef], y: z3.ArithRef, app: _App,
-                    half: z3.ArithRef, pi: z3.ArithRef) -> list[z3.BoolRef]:
-    """Lemmas between an inverse function application and a forward one."""
-    out: list[z3.BoolRef] = []
-    pairs: list[tuple[str, z3.ArithRef, z3.ArithRef, z3.ArithRef, z3.ArithRef]] = []
-    # (inverse func, its arg u, its value v, forward arg t, forward value T)
-    if _INVERSE.get(f) == app.func:
-        pairs.append((f, args[0], y, app.args[0], app.var))
-    elif _INVERSE.get(app.func) == f:
-        pairs.append((app.func, app.args[0], app.var, args[0], y))
-    for inv, u, v, t, big_t in pairs:
-        if inv == "atan":
-            dom = z3.And(t > -half, t < half)
-            dec = False
-        elif inv == "asin":
-            dom = z3.And(t >= -half, t <= half, u >= -1, u <= 1)
-            dec = False
-        else:
-            dom = z3.And(t >= 0, t <= pi, u >= -1, u <= 1)
-            dec = True
-        lo, hi = (v >= t, v <= t) if dec else (v <= t, v >= t)
-        out.append(z3.Implies(dom, z3.And(z3.Implies(u <= big_t, lo), z3.Implies(u >= big_t, hi),
-                                          z3.Implies(v == t, u == big_t))))
-    return out
-
-
-def _enclose(v: z3.ArithRef, value: float) -> list[z3.BoolRef]:
-    delta = ENCLOSURE_REL * max(1.0, abs(value))
-    return [v >= rational(value - delta), v <= rational(value + delta)]
-
-
-def _constant_value(e: Expr, table: Table) -> float | None:
-    """The float value of ``e`` if it reads only constants, else ``None``."""
-    from baliza.rules.evaluate import EvalError, compile_scalar
-
-    if any(n.kind not in ("const", "param") for n in e.walk() if isinstance(n, Name)):
-        return None
-    try:
-        v = float(compile_scalar(e)(dict(table.constants)))
-    except (EvalError, KeyError, ValueError, OverflowError):
-        return None
-    return v if math.isfinite(v) else None
-
-
-# ----------------------------------------------------------------------------- budgets
-
-def budget_solver(rlimit: int, timeout: float) -> z3.Solver:
-    """A solver whose every ``check`` gets ``rlimit`` resource units (deterministic)
-    and at most ``timeout`` seconds (backstop)."""
-    s = z3.Solver()
-    if rlimit > 0:
-        s.set("rlimit", int(rlimit))
-    s.set("timeout", max(1, int(timeout * 1000)))
-    return s
-
-
-def unknown_reason(raw: str, rlimit: int, timeout: float, seconds: float) -> str:
-    """A readable reason for an ``unknown`` answer of a :func:`budget_solver`.
-
-    ``raw`` is ``solver.reason_unknown()``, ``seconds`` the wall time of the query:
-    an answer cut near the wall-clock backstop is flagged as machine-dependent; any
-    other cancellation is the deterministic resource limit."""
-    if seconds >= 0.9 * timeout:
-        return (f"wall-clock backstop of {timeout:g} s reached (machine-dependent; raise "
-                f"--timeout or lower --rlimit): z3: {raw}")
-    if raw in ("canceled", "timeout", "max. resource limit exceeded", "resource limits reached") \
-            or "resource limit" in raw:
-        return f"resource limit of {rlimit:,} z3 units exhausted (deterministic; see --rlimit)"
-    return f"z3: {raw}"
-
-
-def check(solver: z3.Solver, *assumptions: z3.BoolRef) -> tuple[z3.CheckSatResult, str]:
-    """``solver.check(*assumptions)`` and z3's reason when the answer is ``unknown``."""
-    res = solver.check(*assumptions)
-    reason = solver.reason_unknown() if res == z3.unknown else ""
-    return res, reason
-
-
-def model_value(model: z3.ModelRef, term: z3.ExprRef) -> float:
-    """The float value of ``term`` in ``model`` (completing unconstrained variables)."""
-    return to_float(model.eval(term, model_completion=True))

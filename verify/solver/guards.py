@@ -1,7 +1,7 @@
 """Guard checks, per state, over the declared input domains and the proved facts.
 
 The domain of a state ``s`` is every configuration the engine can be in before a
-tick while in ``s`` -- over-approximated soundly by :meth:`verify.bmc.Analysis.frame`
+tick while in ``s`` -- over-approximated soundly by :meth:`verify.solver.analysis.Analysis.frame`
 (the initial configuration, or any configuration satisfying every property
 proved by induction, which includes the proved register ranges) -- combined with
 every *present* reading in its declared range.
@@ -38,8 +38,10 @@ from baliza.rules.evaluate import EvalError, compile_scalar
 from baliza.rules.expr import Name
 from baliza.rules.model import Table, Transition
 from baliza.verify.results import Location, Result, Verdict
-from baliza.verify.solver.bmc import Analysis, Encoder, Frame, Unrolling, new_solver, timed_check
-from baliza.verify.solver.encode import model_value
+from baliza.verify.solver.analysis import Analysis, Frame
+from baliza.verify.solver.numerals import model_value
+from baliza.verify.solver.options import new_solver, timed_check
+from baliza.verify.solver.transition import Encoder, Unrolling
 
 
 def _point(fr: Frame, x: Any, m: z3.ModelRef, state: str) -> dict[str, Any]:
@@ -292,11 +294,11 @@ def vacuity_results(table: Table, an: Analysis) -> list[Result]:
                               "a fact about constants, not about the controller",
                               severity="warning"))
             continue
-        enc = Encoder(table, an.options, prefix=f"vac.{inv.id}.")
+        enc = Encoder(table, an.options, prefix=f"vac.{inv.id}.", z3ctx=an.z3ctx)
         c = enc.config(f"vac.{inv.id}")
         x = enc.tick(f"vac.{inv.id}")
-        outs = {o: z3.Real(f"vac.{inv.id}.{o}") for o in ("speed", "steer")}
-        s = new_solver(an.options)
+        outs = {o: z3.Real(f"vac.{inv.id}.{o}", an.z3ctx) for o in ("speed", "steer")}
+        s = new_solver(an.options, an.z3ctx)
         term = enc.prop(inv.expr, None, c, x, outs)
         s.add(enc.in_domain(x), *enc.ctx.side)
         r, why = timed_check(s, an.options, z3.Not(term))

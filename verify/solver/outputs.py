@@ -4,11 +4,11 @@ Every table declares the domain of its outputs (``outputs: speed: {range: [lo,
 hi]}``, :class:`rules.model.OutputSpec`): what the actuators accept. For every
 state and output, the state's expression must stay within the declared range
 on every *post-tick* configuration in that state (what the engine commands
-after every tick, :mod:`verify.bmc`).
+after every tick, :mod:`verify.solver.transition`).
 
 ``proved``
     no configuration of the sound over-approximation of the reachable set gives
-    a value outside the range: one tick from :meth:`verify.bmc.Analysis.frame`
+    a value outside the range: one tick from :meth:`verify.solver.analysis.Analysis.frame`
     (the initial configuration or any configuration satisfying the properties
     proved by induction), the tick defined, and the proved properties assumed
     again after it (they hold at every post-tick configuration). In ``ARC1``, for
@@ -34,8 +34,10 @@ import z3
 
 from baliza.rules.model import OUTPUTS, Table
 from baliza.verify.results import Location, Result, Verdict
-from baliza.verify.solver.bmc import Analysis, Encoder, Unrolling, _real, timed_check
-from baliza.verify.solver.encode import model_value
+from baliza.verify.solver.analysis import Analysis
+from baliza.verify.solver.numerals import model_value
+from baliza.verify.solver.options import timed_check
+from baliza.verify.solver.transition import Encoder, Unrolling
 
 
 def output_range_results(table: Table, an: Analysis) -> list[Result]:
@@ -109,7 +111,7 @@ def _bound(table: Table, enc: Encoder, value: float) -> z3.ArithRef:
             return enc.ctx.const(c.name)
         if c.value == -value and value != 0:
             return -enc.ctx.const(c.name)
-    return _real(value)
+    return enc.real(value)
 
 
 def _witness(table: Table, an: Analysis, state: str, o: str, lo: float, hi: float

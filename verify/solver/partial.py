@@ -4,11 +4,11 @@
 Every partial operation the engine evaluates on a tick -- in the guard of every
 transition it tries (in priority order, with short-circuit ``and``/``or``), in
 the assignments of the transition that fires, and in the outputs of the state
-entered -- gives one obligation (:class:`verify.z3terms.Obligation`).
+entered -- gives one obligation (:class:`verify.solver.encode.Obligation`).
 
 ``proved``
     the obligation holds on every configuration of the sound over-approximation
-    of the reachable set (:meth:`verify.bmc.Analysis.frame`: the initial
+    of the reachable set (:meth:`verify.solver.analysis.Analysis.frame`: the initial
     configuration, or any configuration satisfying the properties proved by
     induction -- e.g. in ``ARC1`` the table's ``R >= R_min`` and the latched
     relation ``R == ((W + d)**2 + p**2) / (4 * (W + d))``, which make
@@ -31,8 +31,10 @@ import z3
 
 from baliza.rules.model import Table
 from baliza.verify.results import Location, Result, Verdict
-from baliza.verify.solver.bmc import Analysis, StepObligation, Unrolling, timed_check
-from baliza.verify.solver.encode import model_value
+from baliza.verify.solver.analysis import Analysis
+from baliza.verify.solver.numerals import model_value
+from baliza.verify.solver.options import timed_check
+from baliza.verify.solver.transition import StepObligation, Unrolling
 
 KINDS = {"division": "partial.division", "sqrt": "partial.sqrt", "asin": "partial.asin",
          "acos": "partial.acos", "missing reading": "partial.missing"}

@@ -2,7 +2,7 @@
 
 * ``structure.unreachable``: a state no path of transitions leads to from the
   initial state (an over-approximation of reachability: guards are ignored, so a
-  state reported here is certainly unreachable; :mod:`verify.bmc` also proves
+  state reported here is certainly unreachable; :mod:`verify.solver.analysis` also proves
   unreachability through guards);
 * ``structure.no-final``: a state from which no path leads to a final state;
 * ``structure.trap``: a non-final state with no outgoing transition;

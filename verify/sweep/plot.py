@@ -56,7 +56,7 @@ def plot_map(result: SweepResult, path: str | os.PathLike[str], table: Table,
     note = ""
     if boundary:
         try:
-            from baliza.verify.geometry.proofs import feasibility_boundary
+            from baliza.verify.geometry import feasibility_boundary
 
             # the verifier is exact but not cheap: at most 14 d values, joined by a line
             pick = np.unique(np.linspace(0, ds.size - 1, min(ds.size, 14)).round().astype(int))
