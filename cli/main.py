@@ -67,7 +67,22 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMAND_MODULES:
         module = importlib.import_module(name)
         module.add_parser(sub)
+    for command in sub.choices.values():
+        _say_defaults(command)
     return parser
+
+
+def _say_defaults(parser: argparse.ArgumentParser) -> None:
+    """Every option's help ends with its default, unless it states one already."""
+    for action in parser._actions:
+        if not action.option_strings or action.help in (None, argparse.SUPPRESS):
+            continue
+        if action.nargs == 0 or "default" in (action.help or ""):
+            continue  # flags; helps that say their default in their own words
+        d = action.default
+        shown = "none" if d is None or d == [] else str(d)
+        action.help = f"{action.help} (default: {shown})" if action.help else \
+            f"(default: {shown})"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

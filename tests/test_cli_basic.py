@@ -159,3 +159,21 @@ def test_internal_error_exits_4_never_1(monkeypatch: pytest.MonkeyPatch,
     assert "Traceback" not in err
     assert main(["--debug", "tables"]) == 4
     assert "Traceback" in capsys.readouterr().err
+
+
+def test_every_option_says_its_default() -> None:
+    """``--help`` of every command states each option's default (flags excepted)."""
+    import argparse
+
+    from baliza.main import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    missing = []
+    for name, command in sub.choices.items():
+        for action in command._actions:
+            if not action.option_strings or isinstance(action, argparse._HelpAction):
+                continue
+            if action.nargs != 0 and "default" not in (action.help or ""):
+                missing.append(f"{name} {action.option_strings[-1]}")
+    assert not missing, missing

@@ -13,7 +13,8 @@ from baliza.verify.budget import DEFAULT_BACKSTOP, DEFAULT_RLIMIT
 
 
 def add_solver_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--format", choices=("text", "json", "sarif", "junit"), default="text")
+    p.add_argument("--format", choices=("text", "json", "sarif", "junit"), default="text",
+                   help="report format")
     p.add_argument("--depth", type=int, default=10, metavar="K",
                    help="bound of the bounded model checking, in ticks (default 10)")
     p.add_argument("--induction", type=int, default=3, metavar="K",

@@ -11,7 +11,8 @@ from baliza.rules.loader import load
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("diagram", help="draw the machine (guards and transition ids on the edges)")
     p.add_argument("rules", metavar="RULES")
-    p.add_argument("--format", choices=("mermaid", "dot"), default="mermaid")
+    p.add_argument("--format", choices=("mermaid", "dot"), default="mermaid",
+                   help="Mermaid or Graphviz DOT text")
     p.set_defaults(func=cmd_diagram)
 
 

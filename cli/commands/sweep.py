@@ -23,8 +23,10 @@ def add_parser(sub: Any) -> None:
         "100 steps, noise off, one run per cell.",
     )
     p.add_argument("rules", metavar="RULES", help="rule file or bundled table name")
-    p.add_argument("--d", metavar="A:B:N", help="lateral distances [mm]: N values from A to B")
-    p.add_argument("--p", metavar="A:B:N", help="gap lengths [mm]: N values from A to B")
+    p.add_argument("--d", metavar="A:B:N", help="lateral distances [mm]: N values from A to B "
+                   "(default: 0.15 W to 0.40 W in 1 mm steps)")
+    p.add_argument("--p", metavar="A:B:N", help="gap lengths [mm]: N values from A to B "
+                   "(default: p_min to 2 L, 100 values)")
     p.add_argument("--seeds", type=int, default=1, metavar="K",
                    help="runs per cell (seeds 0..K-1); the CSV then holds rates")
     p.add_argument("--noise", action="store_true", help="sensor noise on (default off)")
@@ -36,7 +38,8 @@ def add_parser(sub: Any) -> None:
                    help="worker processes (default: the CPU count)")
     p.add_argument("--chunk", type=int, default=None, metavar="CELLS",
                    help="cells per batch (default: about two chunks per worker)")
-    p.add_argument("--backend", choices=("local", "dask"), default="local")
+    p.add_argument("--backend", choices=("local", "dask"), default="local",
+                   help="local worker processes or a Dask cluster")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask scheduler address (default: a LocalCluster)")
     p.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
