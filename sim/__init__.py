@@ -9,14 +9,17 @@ World and vehicle
     :class:`VehicleParams`, :class:`Pose`, :func:`step_euler`, :func:`step_arc`,
     :func:`step_euler_np`, :func:`step_arc_np`, :func:`limit_command`,
     :func:`wrap_angle`; :class:`World` (``World.paper(d, p, ...)``),
-    :class:`Obstacle`, :func:`load_scenario`.
+    :class:`Obstacle`, :func:`load_scenario`, :func:`read_scenario` (world and
+    faults: :class:`LoadedScenario`).
 Sensors and faults
     :class:`SensorConfig`, :class:`LidarModel`, :class:`CompassModel`,
     :class:`OdometerModel`, :class:`SensorSuite`, :func:`true_ranges`,
     :func:`full_scan`, :data:`BEAM_ANGLES`; :class:`Fault`, :class:`FaultSet`,
-    :func:`parse_fault`.
+    :func:`parse_fault`; the one fault vocabulary :data:`sim.faults.FAULT_KINDS`
+    (``--fault``, scenario files, search spaces).
 Closed loop
-    :func:`run` -> :class:`Outcome` (``kind`` in :data:`OUTCOME_KINDS`,
+    :func:`run` -> :class:`Outcome` (``kind`` in :data:`OUTCOME_KINDS`; a
+    wall-clock ``deadline`` ends a run ``stopped``,
     ``metrics`` a :class:`FinalMetrics`, ``to_json()``),
     :func:`paper_acceptance`, :class:`ScriptedController`,
     :func:`load_commands`; interactive keyboard driving in
@@ -33,19 +36,26 @@ Plots
     :func:`sim.plot.plot_trajectory`, :func:`sim.plot.plot_sensors` (imported
     lazily: matplotlib is only loaded when you call them).
 Errors
-    :class:`SimError`, :class:`ScenarioError`, :class:`FaultSpecError`.
+    :class:`SimError`, :class:`ScenarioError` (:class:`ScenarioErrors`: several
+    problems of one file), :class:`FaultSpecError`.
 """
 
 from __future__ import annotations
 
 from baliza.sim.collision import CollisionChecker, Contact, swept_polygon
-from baliza.sim.errors import FaultSpecError, ScenarioError, SimError
+from baliza.sim.errors import FaultSpecError, ScenarioError, ScenarioErrors, SimError
 from baliza.sim.faults import Fault, FaultInjector, FaultSet, parse_fault
 from baliza.sim.loop import OUTCOME_KINDS, AcceptanceResult, Collision, Outcome, run
 from baliza.sim.manual import CommandRow, ScriptedController, load_commands
 from baliza.sim.metrics import FinalMetrics, final_metrics, paper_acceptance
 from baliza.sim.protocol import BEAMS, NO_RETURN, READING_KEYS, Command, Controller
-from baliza.sim.scenario import load_scenario, scenario_from_text
+from baliza.sim.scenario import (
+    LoadedScenario,
+    load_scenario,
+    read_scenario,
+    read_scenario_text,
+    scenario_from_text,
+)
 from baliza.sim.sensors import (
     BEAM_ANGLES,
     CompassModel,
@@ -93,6 +103,7 @@ __all__ = [
     "FaultSpecError",
     "FinalMetrics",
     "LidarModel",
+    "LoadedScenario",
     "Obstacle",
     "OdometerModel",
     "Outcome",
@@ -100,6 +111,7 @@ __all__ = [
     "Pose",
     "Scan",
     "ScenarioError",
+    "ScenarioErrors",
     "ScriptedController",
     "SensorConfig",
     "SensorSuite",
@@ -114,6 +126,8 @@ __all__ = [
     "load_scenario",
     "paper_acceptance",
     "parse_fault",
+    "read_scenario",
+    "read_scenario_text",
     "run",
     "scenario_from_text",
     "step_arc",

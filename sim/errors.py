@@ -7,6 +7,8 @@ command files, parameters) derives from :class:`SimError` and from
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 
 class SimError(Exception):
     """Base class of all simulator input errors."""
@@ -55,6 +57,31 @@ class ScenarioError(SimError, ValueError):
                 where.append(str(self.col))
         prefix = ":".join(where)
         return f"{prefix}: {self.message}" if prefix else self.message
+
+
+class ScenarioErrors(ScenarioError):
+    """Several problems of one file (every bad row of a command file, say).
+
+    Parameters
+    ----------
+    errors : sequence of ScenarioError
+        The problems, in file order (at least one).
+
+    Notes
+    -----
+    ``file``, ``line``, ``col`` and ``message`` are those of the first problem;
+    ``str(err)`` is one line per problem.
+    """
+
+    def __init__(self, errors: Sequence[ScenarioError]) -> None:
+        if not errors:
+            raise ValueError("ScenarioErrors needs at least one error")
+        self.errors: tuple[ScenarioError, ...] = tuple(errors)
+        first = self.errors[0]
+        super().__init__(first.message, file=first.file, line=first.line, col=first.col)
+
+    def _render(self) -> str:
+        return "\n".join(e._render() for e in self.errors)
 
 
 class FaultSpecError(SimError, ValueError):

@@ -15,11 +15,18 @@ is held between its ticks. Per step, in order:
    ``collision`` at the bisected contact time;
 5. update the sensors (laser scans at 10 Hz, odometer) and the clearances;
 6. if the rear-axle reference passed ``world.x_end``: ``refused``.
+
+A wall-clock ``deadline`` (a :func:`time.perf_counter` value) stops a run that is
+still going when it passes, checked before every step: the outcome is
+``stopped`` -- not a verdict on the controller (neither a ``timeout``, which is
+the *simulated* time limit ``t_max``, nor anything else); callers with a time
+budget (``baliza search --time``) report it as "stopped by time".
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -35,8 +42,12 @@ from baliza.sim.trace import Trace, TraceRecorder
 from baliza.sim.vehicle import Pose, VehicleParams, limit_command, step_arc, step_euler
 from baliza.sim.world import World
 
-OutcomeKind = Literal["parked", "collision", "refused", "timeout", "controller_error"]
-OUTCOME_KINDS: tuple[str, ...] = ("parked", "collision", "refused", "timeout", "controller_error")
+OutcomeKind = Literal["parked", "collision", "refused", "timeout", "controller_error",
+                      "stopped"]
+#: Outcome kinds; ``stopped`` (the wall-clock ``deadline`` of :func:`run` passed) is
+#: last, so the codes of :data:`sim.batch_result.KIND_NAMES` index into it unchanged.
+OUTCOME_KINDS: tuple[str, ...] = ("parked", "collision", "refused", "timeout", "controller_error",
+                                  "stopped")
 
 Acceptance = Callable[[FinalMetrics], Mapping[str, bool]]
 
@@ -200,6 +211,7 @@ def run(
     record: bool = True,
     sensors: SensorConfig | None = None,
     integrator: Literal["arc", "euler"] = "arc",
+    deadline: float | None = None,
 ) -> Outcome:
     """Drive ``controller`` in ``world`` until it finishes, fails or time runs out.
 
@@ -236,6 +248,10 @@ def run(
         Sensor models; default datasheet values.
     integrator : {"arc", "euler"}
         Exact arc (default) or the paper's Euler step (Eq. 4).
+    deadline : float, optional
+        Wall-clock deadline, a :func:`time.perf_counter` value: a run still going
+        when it passes ends ``stopped`` (checked before every step; see the
+        module docstring). ``None``: no wall-clock limit.
 
     Returns
     -------
@@ -254,12 +270,14 @@ def run(
         raise ValueError(f"controller_rate_hz must be > 0, got {controller_rate_hz!r}")
     if integrator not in ("arc", "euler"):
         raise ValueError(f"integrator must be 'arc' or 'euler', got {integrator!r}")
+    if deadline is not None and math.isnan(deadline):
+        raise ValueError("deadline must be a time.perf_counter() value, got nan")
     veh = vehicle if vehicle is not None else world.vehicle
     cfg = sensors if sensors is not None else SensorConfig()
     fault_set = faults if isinstance(faults, FaultSet) else FaultSet.parse(faults)
     loop = _Run(controller, world, veh, cfg, fault_set, dt=dt, t_max=t_max, noise=noise,
                 seed=seed, controller_rate_hz=controller_rate_hz, record=record,
-                integrator=integrator)
+                integrator=integrator, deadline=deadline)
     loop.start()
     loop.drive()
     return loop.outcome(acceptance, seed)
@@ -277,8 +295,10 @@ class _Run:
     def __init__(self, controller: Controller, world: World, veh: VehicleParams,
                  cfg: SensorConfig, fault_set: FaultSet, *, dt: float, t_max: float,
                  noise: bool, seed: int | None, controller_rate_hz: float | None,
-                 record: bool, integrator: Literal["arc", "euler"]) -> None:
+                 record: bool, integrator: Literal["arc", "euler"],
+                 deadline: float | None = None) -> None:
         self.controller = controller
+        self.deadline = deadline
         self.world = world
         self.veh = veh
         self.dt = dt
@@ -343,8 +363,12 @@ class _Run:
                 )
 
     def drive(self) -> None:
-        """Step until the run has ended (:attr:`kind` set)."""
+        """Step until the run has ended (:attr:`kind` set) or the deadline has passed."""
+        deadline = self.deadline
         while self.kind is None:
+            if deadline is not None and time.perf_counter() >= deadline:
+                self.kind = "stopped"
+                break
             self.t = t = self.k * self.dt
             tick = False
             transition: str | None = None

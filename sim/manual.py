@@ -1,30 +1,75 @@
 """The paper's manual mode: a command script replayed through the same simulator.
 
-A command file is CSV with a header and one row per command change::
+A command file is CSV, one row per command change (the text of
+:data:`COMMAND_FILE_FORMAT` is what ``baliza manual --help`` prints)::
 
-    t,speed,steer            # s, mm/s, rad   (or a column steer_deg in degrees)
+    # time, speed, steering      <- comments: '#' to the end of the line
+    t,speed,steer                # optional header; without it: t, speed, steer [rad]
     0.0,100,0
     2.5,-50,0.52
+    4,-50,-10 deg                # a steering cell may carry its unit: deg or rad
     6.0,0,0
 
 Each row holds from its time until the next row (zero-order hold); the last
 row holds forever, or until ``finish_at`` [s] if given, when the controller
-reports ``finished`` (the run ends ``parked``). Blank lines and lines starting
-with ``#`` are ignored.
+reports ``finished`` (the run ends ``parked``). :func:`load_commands` reports
+every bad row at once (:class:`sim.errors.ScenarioErrors`), each with its line,
+column and row number.
 """
 
 from __future__ import annotations
 
 import bisect
-import csv
-import io
 import math
-from collections.abc import Mapping, Sequence
+import re
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from baliza.sim.errors import ScenarioError
+from baliza.sim.errors import ScenarioError, ScenarioErrors
 from baliza.sim.protocol import Command
+from baliza.sim.vehicle import VehicleParams
+
+#: Largest command file read [bytes].
+MAX_BYTES = 16_000_000
+
+#: What a command file may contain (``baliza manual --help`` prints this).
+COMMAND_FILE_FORMAT = """\
+COMMANDS.csv: one command per row, 'time,speed,steer', comma-separated:
+  time   [s] from which the row holds; >= 0, strictly increasing
+         (unit 's' or 'ms' may follow the number)
+  speed  [mm/s] signed (negative: backwards); |speed| <= the vehicle's v_max
+         (unit 'mm/s' or 'm/s' may follow the number)
+  steer  [rad] signed (positive: left); |steer| <= the vehicle's theta_max
+         (unit 'rad' or 'deg' may follow the number, e.g. '-10 deg')
+An optional first row names the columns, in any order: t|time|time_s,
+speed|speed_mm_s, and steer|steer_rad or steer_deg (bare steering numbers
+in degrees). Blank lines and '#' comments (to the end of a line) are ignored.
+Each row holds until the next one; the last holds until the run ends.
+Every bad row is reported (FILE:LINE:COL: row N: ...), and nothing runs.
+Example:
+  t,speed,steer_deg      # a header (optional)
+  0,100,0                # forward at 100 mm/s
+  6.5,-50,-30            # backwards, wheels 30 deg to the right
+  9,-50,0.2 rad          # units may be written per cell
+  12,0,0"""
+
+_ROLES = ("t", "speed", "steer")
+#: header names -> (role, default unit of a bare number)
+_HEADER: Mapping[str, tuple[str, str]] = {
+    "t": ("t", "s"), "time": ("t", "s"), "t_s": ("t", "s"), "time_s": ("t", "s"),
+    "speed": ("speed", "mm/s"), "speed_mm_s": ("speed", "mm/s"),
+    "steer": ("steer", "rad"), "steer_rad": ("steer", "rad"), "steer_deg": ("steer", "deg"),
+}
+#: unit -> factor to the base unit (s, mm/s, rad), per role
+_UNITS: Mapping[str, Mapping[str, float]] = {
+    "t": {"s": 1.0, "ms": 1e-3},
+    "speed": {"mm/s": 1.0, "m/s": 1000.0},
+    "steer": {"rad": 1.0, "deg": math.pi / 180.0},
+}
+_CELL_RE = re.compile(
+    r"^(?P<num>[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf|infinity))"
+    r"\s*(?P<unit>[a-zA-Z/]*)$", re.IGNORECASE)
 
 
 @dataclass(frozen=True)
@@ -123,13 +168,91 @@ class ScriptedController:
         return Command(r.speed, r.steer)
 
     @classmethod
-    def from_csv(cls, path: str | Path, *, finish_at: float | None = None) -> ScriptedController:
+    def from_csv(cls, path: str | Path, *, finish_at: float | None = None,
+                 vehicle: VehicleParams | None = None) -> ScriptedController:
         """Load a command file (see the module docstring)."""
-        return cls(load_commands(path), finish_at=finish_at)
+        return cls(load_commands(path, vehicle=vehicle), finish_at=finish_at)
 
 
-def load_commands(path: str | Path, text: str | None = None) -> list[CommandRow]:
-    """Read a command CSV.
+# -- the reader ----------------------------------------------------------------------
+
+
+def _cells(line: str) -> tuple[list[tuple[str, int]], str | None]:
+    """The cells of one CSV line with their 1-based columns, a ``#`` comment cut off.
+
+    Cells may be double-quoted (``""`` inside quotes is a quote). Returns the
+    cells (stripped) and an error message (an unterminated quote), or ``None``.
+    """
+    cells: list[tuple[str, int]] = []
+    i, n = 0, len(line)
+    while True:
+        while i < n and line[i] in " \t":
+            i += 1
+        start = i
+        if i < n and line[i] == '"':
+            buf, i = [], i + 1
+            while True:
+                if i >= n:
+                    return cells, f"unterminated quote in column {start + 1}"
+                if line[i] == '"':
+                    if i + 1 < n and line[i + 1] == '"':
+                        buf.append('"')
+                        i += 2
+                        continue
+                    i += 1
+                    break
+                buf.append(line[i])
+                i += 1
+            while i < n and line[i] in " \t":
+                i += 1
+            cells.append(("".join(buf).strip(), start + 1))
+            if i < n and line[i] == "#":
+                return cells, None
+            if i < n and line[i] != ",":
+                return cells, f"text after a quoted cell in column {i + 1}"
+        else:
+            while i < n and line[i] not in ",#":
+                i += 1
+            cells.append((line[start:i].strip(), start + 1))
+        if i >= n or line[i] == "#":
+            return cells, None
+        i += 1  # the comma
+
+
+def _is_blank(cells: list[tuple[str, int]]) -> bool:
+    return all(not c for c, _ in cells)
+
+
+def _looks_numeric(cells: list[tuple[str, int]]) -> bool:
+    return any(_CELL_RE.match(c) for c, _ in cells)
+
+
+def _value(text: str, role: str, default_unit: str) -> tuple[float | None, str]:
+    """A cell in the base unit of its role, or ``None`` and why not."""
+    names = {"t": "time", "speed": "speed", "steer": "steer"}
+    if not text:
+        return None, f"{names[role]} is empty"
+    m = _CELL_RE.match(text)
+    if m is None:
+        units = " or ".join(f"'{u}'" for u in _UNITS[role])
+        return None, (f"{names[role]} {text!r} is not a number (optionally followed by "
+                      f"{units})")
+    unit = m["unit"].lower() or default_unit
+    if unit not in _UNITS[role]:
+        units = " or ".join(f"'{u}'" for u in _UNITS[role])
+        return None, f"{names[role]} {text!r}: unit {m['unit']!r} is not {units}"
+    num = float(m["num"])
+    if not math.isfinite(num):
+        return None, f"{names[role]} {text!r} is not finite"
+    value = num * _UNITS[role][unit]
+    if not math.isfinite(value):
+        return None, f"{names[role]} {text!r} is out of range"
+    return value, ""
+
+
+def load_commands(path: str | Path, text: str | None = None, *,
+                  vehicle: VehicleParams | None = None) -> list[CommandRow]:
+    """Read a command CSV (the format of :data:`COMMAND_FILE_FORMAT`).
 
     Parameters
     ----------
@@ -137,6 +260,10 @@ def load_commands(path: str | Path, text: str | None = None) -> list[CommandRow]
         File to read (also used in messages).
     text : str, optional
         Content to parse instead of reading ``path``.
+    vehicle : VehicleParams, optional
+        With it, speeds beyond ``vehicle.v_max`` and steering beyond
+        ``vehicle.theta_max`` are refused (the simulator would clip them
+        silently); without it, the values are not bounded.
 
     Returns
     -------
@@ -145,47 +272,119 @@ def load_commands(path: str | Path, text: str | None = None) -> list[CommandRow]
     Raises
     ------
     ScenarioError
-        With ``file:line`` for a missing header column, a bad number or
-        non-increasing times.
+        An unreadable, empty or oversized file.
+    ScenarioErrors
+        Every bad row (and a bad header), each with ``file:line:col`` and its
+        row number: an unknown or repeated column, a wrong number of cells, a
+        bad number or unit, a non-finite value, a negative or non-increasing
+        time, a speed or steering beyond the vehicle's limits.
     """
     name = str(path)
-    content = Path(path).read_text(encoding="utf-8") if text is None else text
-    lines = [
-        (n, line)
-        for n, line in enumerate(content.splitlines(), start=1)
-        if line.strip() and not line.lstrip().startswith("#")
-    ]
-    if not lines:
-        raise ScenarioError("empty command file", file=name)
-    header_line, header = lines[0]
-    cols = [c.strip().lower() for c in next(csv.reader(io.StringIO(header)))]
-    if "t" not in cols or "speed" not in cols or not ({"steer", "steer_deg"} & set(cols)):
-        raise ScenarioError(
-            f"header must name columns t, speed and steer (rad) or steer_deg, got {cols}",
-            file=name,
-            line=header_line,
-        )
-    it, isp = cols.index("t"), cols.index("speed")
-    in_deg = "steer" not in cols
-    ist = cols.index("steer_deg" if in_deg else "steer")
+    content = _read(path) if text is None else text
+    errors: list[ScenarioError] = []
+
+    def fail(msg: str, line: int, col: int | None = None) -> None:
+        errors.append(ScenarioError(msg, file=name, line=line, col=col))
+
+    lines: list[tuple[int, list[tuple[str, int]]]] = []
+    for n, raw in enumerate(content.splitlines(), start=1):
+        cells, problem = _cells(raw)
+        if problem is not None:
+            fail(problem, n)
+            continue
+        if not _is_blank(cells):
+            lines.append((n, cells))
+    if not lines and not errors:
+        raise ScenarioError("empty command file (no rows)", file=name)
+    columns: list[tuple[str | None, str]] = [("t", "s"), ("speed", "mm/s"), ("steer", "rad")]
+    if lines and not _looks_numeric(lines[0][1]):
+        header_line, header = lines.pop(0)
+        columns = _header(header, header_line, fail)
     rows: list[CommandRow] = []
-    for n, line in lines[1:]:
-        cells = next(csv.reader(io.StringIO(line)))
-        if len(cells) != len(cols):
-            raise ScenarioError(
-                f"expected {len(cols)} columns, got {len(cells)}", file=name, line=n
-            )
-        try:
-            t, sp, st = (float(cells[i]) for i in (it, isp, ist))
-        except ValueError as exc:
-            raise ScenarioError(f"not a number: {exc}", file=name, line=n) from None
-        if not all(math.isfinite(v) for v in (t, sp, st)):
-            raise ScenarioError("values must be finite", file=name, line=n)
-        if rows and t <= rows[-1].t:
-            raise ScenarioError(f"time {t} does not increase", file=name, line=n)
-        if t < 0:
-            raise ScenarioError(f"time {t} is negative", file=name, line=n)
-        rows.append(CommandRow(t, sp, math.radians(st) if in_deg else st))
-    if not rows:
-        raise ScenarioError("no command rows", file=name)
+    last_t: float | None = None
+    for row_no, (n, cells) in enumerate(lines, start=1):
+        where = f"row {row_no}: "
+        if len(cells) != len(columns):
+            fail(f"{where}expected {len(columns)} columns, got {len(cells)}", n)
+            continue
+        got: dict[str, float] = {}
+        col_of: dict[str, int] = {}
+        for (role, unit), (cell, col) in zip(columns, cells, strict=True):
+            if role is None:
+                continue
+            col_of[role] = col
+            value, why = _value(cell, role, unit)
+            if value is None:
+                fail(where + why, n, col)
+            else:
+                got[role] = value
+        t = got.get("t")
+        if t is not None:
+            if t < 0:
+                fail(f"{where}time {t:g} s is negative", n, col_of["t"])
+            elif last_t is not None and t <= last_t:
+                fail(f"{where}time {t:g} s does not increase (the row before holds from "
+                     f"{last_t:g} s)", n, col_of["t"])
+            last_t = t if last_t is None else max(last_t, t)
+        if vehicle is not None:
+            sp, st = got.get("speed"), got.get("steer")
+            if sp is not None and abs(sp) > vehicle.v_max:
+                fail(f"{where}speed {sp:g} mm/s is beyond the vehicle's v_max = "
+                     f"{vehicle.v_max:g} mm/s", n, col_of["speed"])
+            if st is not None and abs(st) > vehicle.theta_max:
+                fail(f"{where}steer {st:.6g} rad ({math.degrees(st):.4g} deg) is beyond the "
+                     f"vehicle's theta_max = {vehicle.theta_max:.6g} rad "
+                     f"({math.degrees(vehicle.theta_max):.4g} deg)", n, col_of["steer"])
+        if len(got) == 3:
+            rows.append(CommandRow(got["t"], got["speed"], got["steer"]))
+    if not lines and not errors:
+        raise ScenarioError("no command rows (only a header)", file=name)
+    if errors:
+        raise ScenarioErrors(errors)
     return rows
+
+
+def _header(cells: list[tuple[str, int]], line: int,
+            fail: Callable[[str, int, int | None], None]) -> list[tuple[str | None, str]]:
+    """The columns named by a header row: ``(role, default unit)`` per cell.
+
+    An unknown or repeated name is reported and its column has role ``None``
+    (its cells are not read), so the rows are still checked for what they hold.
+    """
+    columns: list[tuple[str | None, str]] = []
+    seen: dict[str, str] = {}
+    for cell, col in cells:
+        key = cell.strip().lower()
+        if key not in _HEADER:
+            fail(f"header: unknown column {cell!r}; expected t (or time, time_s), speed (or "
+                 "speed_mm_s) and steer (or steer_rad, steer_deg)", line, col)
+            columns.append((None, ""))
+            continue
+        role, unit = _HEADER[key]
+        if role in seen:
+            fail(f"header: {cell!r} repeats the {role} column {seen[role]!r}", line, col)
+            columns.append((None, ""))
+            continue
+        seen[role] = cell
+        columns.append((role, unit))
+    missing = [r for r in _ROLES if r not in seen]
+    if missing:
+        fail(f"header: no {' or '.join(missing)} column (need t, speed and steer or "
+             "steer_deg)", line, 1)
+    return columns
+
+
+def _read(path: str | Path) -> str:
+    p = Path(path)
+    try:
+        size = p.stat().st_size
+        if size > MAX_BYTES:
+            raise ScenarioError(f"file larger than {MAX_BYTES:,} bytes", file=str(p))
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"cannot read: {exc.strerror or exc}", file=str(p)) from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ScenarioError(f"not UTF-8 text: {exc.reason}", file=str(p), line=line) from None

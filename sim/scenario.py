@@ -16,15 +16,24 @@ remove, place and add vehicles and obstacles, and set the start pose::
       - {name: kerb, type: kerb, y: -550, x_min: -4000, x_max: 3000, depth: 150}
     start: {x: -1555, y: 0, heading: 0}      # rear-axle reference
     x_end: 960                               # end of road for the reference
+    faults: ["SF1:dropout@2-3.5", "heading:bias=2deg"]   # sim.faults spec syntax
 
 Lengths are numbers in mm; angles are numbers in rad or strings like
-``"30 deg"`` / ``"0.5 rad"``. Without ``paper`` the world starts empty and
-``start`` is required.
+``"30 deg"`` / ``"0.5 rad"``; every number must be finite (``.inf``, ``.nan``,
+``1e999`` or a 400-digit integer are refused). Without ``paper`` the world
+starts empty and ``start`` is required. ``faults`` is a list of fault specs in
+the one fault vocabulary of :mod:`sim.faults` (the syntax of ``--fault``); they
+are injected in addition to any ``--fault`` options.
 
 The file is untrusted input: it is parsed with ruamel's round-trip loader,
 which builds only plain maps, lists and scalars (no Python objects) and keeps
-line numbers; every problem raises :class:`sim.errors.ScenarioError` with
-``file:line:col``.
+line numbers; tags, anchors, aliases and nesting deeper than :data:`MAX_DEPTH`
+are refused before it runs; every problem raises
+:class:`sim.errors.ScenarioError` with ``file:line:col``.
+
+:func:`read_scenario` gives the world and the faults
+(:class:`LoadedScenario`); :func:`load_scenario` only the world, and refuses a
+file with faults (they would be dropped silently).
 """
 
 from __future__ import annotations
@@ -32,7 +41,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -41,13 +50,22 @@ from ruamel.yaml import YAML
 from ruamel.yaml import events as yaml_events
 from ruamel.yaml.error import MarkedYAMLError, YAMLError
 
-from baliza.sim.errors import ScenarioError
+from baliza.sim.errors import FaultSpecError, ScenarioError
+from baliza.sim.faults import FaultSet
 from baliza.sim.vehicle import Pose, VehicleParams
 from baliza.sim.world import Obstacle, World, vehicle_polygon
 
 MAX_BYTES = 1_000_000
 MAX_OBSTACLES = 10_000
-_TOP_KEYS = {"paper", "vehicle", "remove", "place", "add", "start", "x_end"}
+#: Deepest nesting of lists and maps (the format needs 5: the document, add, an item,
+#: its points, a point).
+MAX_DEPTH = 16
+#: Longest plain scalar read as a number (the loader cannot convert 4300+ digit integers).
+MAX_NUMBER_CHARS = 400
+_NUMBERISH = re.compile(r"^[-+]?[.0-9]")
+#: Fault specs per file at most.
+MAX_FAULTS = 1000
+_TOP_KEYS = {"paper", "vehicle", "remove", "place", "add", "start", "x_end", "faults"}
 _PAPER_KEYS = {"d", "p", "kerb_gap", "kerb_depth", "start_offset", "x_end", "kerb"}
 _ANGLE_RE = re.compile(r"^\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*(deg|rad)?\s*$")
 _ADD_KEYS: dict[str, set[str]] = {
@@ -103,10 +121,10 @@ class _Ctx:
             return default
         v = node[key]
         if isinstance(v, bool) or not isinstance(v, int | float):
-            self.fail(f"{what}.{key} must be a number [mm], got {v!r}", node, key)
-        fv = float(v)
-        if not math.isfinite(fv):
-            self.fail(f"{what}.{key} must be finite", node, key)
+            self.fail(f"{what}.{key} must be a number [mm], got {_short(v)}", node, key)
+        fv = _finite(v)
+        if fv is None:
+            self.fail(f"{what}.{key} must be a finite number, got {_short(v)}", node, key)
         if positive and fv <= 0:
             self.fail(f"{what}.{key} must be > 0", node, key)
         return fv
@@ -117,19 +135,21 @@ class _Ctx:
         v = node[key]
         if isinstance(v, bool):
             self.fail(f"{what}.{key} must be an angle", node, key)
+        fv: float | None
         if isinstance(v, int | float):
-            fv = float(v)
+            fv = _finite(v)
         elif isinstance(v, str):
             m = _ANGLE_RE.match(v)
             if m is None:
-                self.fail(f"{what}.{key}: cannot read angle {v!r} (e.g. '30 deg')", node, key)
+                self.fail(f"{what}.{key}: cannot read angle {_short(v)} (e.g. '30 deg')", node,
+                          key)
             fv = float(m[1])
             if m[2] == "deg":
                 fv = math.radians(fv)
         else:
-            self.fail(f"{what}.{key} must be an angle, got {v!r}", node, key)
-        if not math.isfinite(fv):
-            self.fail(f"{what}.{key} must be finite", node, key)
+            self.fail(f"{what}.{key} must be an angle, got {_short(v)}", node, key)
+        if fv is None or not math.isfinite(fv):
+            self.fail(f"{what}.{key} must be a finite angle, got {_short(v)}", node, key)
         return fv
 
     def name(self, node: Mapping, what: str) -> str:
@@ -138,6 +158,39 @@ class _Ctx:
             self.fail(f"{what} needs a non-empty string 'name'", node, "name" if "name" in node
                       else None)
         return v.strip()
+
+
+def _finite(v: int | float) -> float | None:
+    """``float(v)`` if that is finite (a huge integer overflows), else ``None``."""
+    try:
+        fv = float(v)
+    except OverflowError:
+        return None
+    return fv if math.isfinite(fv) else None
+
+
+def _short(v: Any, limit: int = 40) -> str:
+    """``repr(v)``, cut for messages (a 400-digit number, a long list)."""
+    try:
+        text = repr(v)
+    except ValueError:  # an int beyond the interpreter's digit limit for str()
+        return f"an integer of more than {limit} digits"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+@dataclass(frozen=True)
+class LoadedScenario:
+    """What a scenario file describes.
+
+    Attributes
+    ----------
+    world : World
+    faults : tuple of str
+        Fault specs (:mod:`sim.faults` syntax), validated; empty without ``faults``.
+    """
+
+    world: World
+    faults: tuple[str, ...] = ()
 
 
 def load_scenario(path: str | Path) -> World:
@@ -151,8 +204,22 @@ def load_scenario(path: str | Path) -> World:
     Raises
     ------
     ScenarioError
-        For unreadable, oversized or invalid files, with ``file:line:col``.
+        For unreadable, oversized or invalid files, with ``file:line:col``,
+        and for a file with ``faults`` (use :func:`read_scenario`, which
+        returns them too).
     """
+    return _world_only(read_scenario(path), str(path))
+
+
+def _world_only(sc: LoadedScenario, file: str) -> World:
+    if sc.faults:
+        raise ScenarioError("this scenario injects faults; read it with read_scenario() to "
+                            "get them (load_scenario() returns only the world)", file=file)
+    return sc.world
+
+
+def read_scenario(path: str | Path) -> LoadedScenario:
+    """Load a scenario file: its world and its faults (see :func:`load_scenario`)."""
     p = Path(path)
     try:
         raw = p.read_bytes()
@@ -163,13 +230,30 @@ def load_scenario(path: str | Path) -> World:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ScenarioError(f"not UTF-8 text: {exc.reason}", file=str(p)) from None
-    return scenario_from_text(text, file=str(p))
+        raise ScenarioError(f"not UTF-8 text: {exc.reason}", file=str(p),
+                            line=raw[: exc.start].count(b"\n") + 1) from None
+    return read_scenario_text(text, file=str(p))
 
 
 def _refuse_tags_and_aliases(text: str, file: str) -> None:
-    """Scenario files are plain data: no tags, anchors or aliases (alias bombs)."""
+    """Scenario files are plain data: no tags, anchors or aliases (alias bombs), and
+    nesting at most :data:`MAX_DEPTH` deep (the loader recurses per level)."""
+    depth = 0
     for event in YAML(typ="safe", pure=True).parse(text):
+        if isinstance(event, yaml_events.CollectionStartEvent):
+            depth += 1
+            if depth > MAX_DEPTH:
+                mark = event.start_mark
+                raise ScenarioError(f"lists and maps nested more than {MAX_DEPTH} deep",
+                                    file=file, line=mark.line + 1, col=mark.column + 1)
+        elif isinstance(event, yaml_events.CollectionEndEvent):
+            depth -= 1
+        elif (isinstance(event, yaml_events.ScalarEvent) and event.style is None
+              and len(event.value) > MAX_NUMBER_CHARS and _NUMBERISH.match(event.value)):
+            mark = event.start_mark
+            raise ScenarioError(f"a number of {len(event.value)} characters is too long "
+                                f"(at most {MAX_NUMBER_CHARS})", file=file,
+                                line=mark.line + 1, col=mark.column + 1)
         anchor = getattr(event, "anchor", None)
         tag = getattr(event, "tag", None)
         what = None
@@ -184,6 +268,11 @@ def _refuse_tags_and_aliases(text: str, file: str) -> None:
 
 def scenario_from_text(text: str, *, file: str = "<scenario>") -> World:
     """Build a :class:`World` from scenario text (see :func:`load_scenario`)."""
+    return _world_only(read_scenario_text(text, file=file), file)
+
+
+def read_scenario_text(text: str, *, file: str = "<scenario>") -> LoadedScenario:
+    """The world and faults of scenario text (see :func:`read_scenario`)."""
     ctx = _Ctx(file)
     doc = _parse(text, file)
     top = ctx.mapping(doc, "the scenario")
@@ -199,7 +288,8 @@ def scenario_from_text(text: str, *, file: str = "<scenario>") -> World:
         world = _place(ctx, top, world)
     if "add" in top:
         world = _add(ctx, top, world, vehicle)
-    return _start_and_end(ctx, top, world)
+    world = _start_and_end(ctx, top, world)
+    return LoadedScenario(world, _faults(ctx, top) if "faults" in top else ())
 
 
 def _parse(text: str, file: str) -> Any:
@@ -218,6 +308,13 @@ def _parse(text: str, file: str) -> Any:
         ) from None
     except YAMLError as exc:
         raise ScenarioError(f"YAML error: {exc}", file=file) from None
+    except ScenarioError:
+        raise
+    except ValueError as exc:  # pragma: no cover - the scan above refuses what raises here
+        raise ScenarioError(f"YAML error: {exc}", file=file) from None
+    except RecursionError:  # pragma: no cover - the depth check comes first
+        raise ScenarioError(f"lists and maps nested more than {MAX_DEPTH} deep",
+                            file=file) from None
     if doc is None:
         raise ScenarioError("empty scenario", file=file)
     return doc
@@ -237,13 +334,10 @@ def _base_world(ctx: _Ctx, top: Mapping, vehicle: VehicleParams) -> World:
             if not isinstance(pm["kerb"], bool):
                 ctx.fail("paper.kerb must be true or false", pm, "kerb")
             kw["kerb"] = pm["kerb"]
+        d = ctx.number(pm, "d", "paper")
+        p = ctx.number(pm, "p", "paper", positive=True)
         try:
-            world = World.paper(
-                ctx.number(pm, "d", "paper"),
-                ctx.number(pm, "p", "paper", positive=True),
-                vehicle=vehicle,
-                **kw,
-            )
+            world = World.paper(d, p, vehicle=vehicle, **kw)
         except ValueError as exc:
             ctx.fail(str(exc), top, "paper")
     else:
@@ -332,6 +426,33 @@ def _start_and_end(ctx: _Ctx, top: Mapping, world: World) -> World:
     return world
 
 
+def _faults(ctx: _Ctx, top: Mapping) -> tuple[str, ...]:
+    """``faults``: fault specs (a list of strings, or one string), each checked in place."""
+    items = top["faults"]
+    if isinstance(items, str):
+        items = [items]
+        where: Any = top
+        keyed = False
+    elif isinstance(items, Sequence):
+        where, keyed = items, True
+    else:
+        ctx.fail("faults must be a list of fault specs like 'SF1:dropout@2-3'", top, "faults")
+    if len(items) > MAX_FAULTS:
+        ctx.fail(f"more than {MAX_FAULTS} faults", top, "faults")
+    out = []
+    for i, spec in enumerate(items):
+        loc = (where, i) if keyed else (top, "faults")
+        if not isinstance(spec, str):
+            ctx.fail(f"faults[{i}] must be a fault spec string like 'SF1:dropout@2-3', got "
+                     f"{_short(spec)}", *loc)
+        try:
+            FaultSet.parse(spec)
+        except FaultSpecError as exc:
+            ctx.fail(f"faults[{i}]: {exc}", *loc)
+        out.append(str(spec))
+    return tuple(out)
+
+
 def _vehicle(ctx: _Ctx, m: Mapping) -> VehicleParams:
     names = {f.name for f in fields(VehicleParams)}
     ctx.keys(m, names, "vehicle")
@@ -399,7 +520,7 @@ def _obstacle(ctx: _Ctx, m: Mapping, vehicle: VehicleParams, what: str) -> Obsta
             or isinstance(pt, str)
             or len(pt) != 2
             or any(isinstance(c, bool) or not isinstance(c, int | float) for c in pt)
-            or not all(math.isfinite(float(c)) for c in pt)
+            or any(_finite(c) is None for c in pt)
         ):
             ctx.fail(f"{what}.points[{j}] must be a pair of finite numbers [mm]", pts, j)
         coords.append((float(pt[0]), float(pt[1])))

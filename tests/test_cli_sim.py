@@ -111,3 +111,107 @@ def test_manual_mode_honours_start_offsets(tmp_path: Path,
     moved = json.loads(capsys.readouterr().out)["final_pose"]
     assert moved["y_mm"] == pytest.approx(plain["y_mm"] + 40.0)
     assert moved["heading_deg"] == pytest.approx(plain["heading_deg"] + 5.729578, abs=1e-5)
+
+
+# -- total inputs: command files, fault specs, scenario files ----------------------------
+
+
+def test_manual_lists_every_bad_row(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cmds = tmp_path / "drive.csv"
+    cmds.write_text("t,speed,steer\n0,100,0\n1,abc,0\n0.5,900,40 deg\n2,-50,10 km\n3,1\n")
+    assert main(["manual", str(cmds), "--d", "65", "--p", "900"]) == 2
+    captured = capsys.readouterr()
+    err = captured.err.splitlines()
+    assert captured.out == ""  # nothing ran
+    assert err[:6] == [
+        f"{cmds}:3:3: row 2: speed 'abc' is not a number (optionally followed by 'mm/s' or "
+        "'m/s')",
+        f"{cmds}:4:1: row 3: time 0.5 s does not increase (the row before holds from 1 s)",
+        f"{cmds}:4:5: row 3: speed 900 mm/s is beyond the vehicle's v_max = 500 mm/s",
+        f"{cmds}:4:9: row 3: steer 0.698132 rad (40 deg) is beyond the vehicle's theta_max = "
+        "0.523599 rad (30 deg)",
+        f"{cmds}:5:7: row 4: steer '10 km': unit 'km' is not 'rad' or 'deg'",
+        f"{cmds}:6: row 5: expected 3 columns, got 2",
+    ]
+    assert err[6] == f"baliza manual: error: {cmds}: 6 problems; nothing was run"
+
+
+def test_manual_limits_are_the_scenario_vehicles(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("vehicle: {v_max: 200, theta_max: 20 deg}\npaper: {d: 65, p: 900}\n")
+    cmds = tmp_path / "drive.csv"
+    cmds.write_text("0,300,0\n1,100,25 deg\n")
+    assert main(["manual", str(cmds), "--scenario", str(scenario)]) == 2
+    err = capsys.readouterr().err
+    assert "v_max = 200 mm/s" in err and "theta_max = 0.349066 rad (20 deg)" in err
+    cmds.write_text("0,300,0\n")
+    assert main(["manual", str(cmds), "--d", "65", "--p", "900", "--t-max", "0.1"]) == 0
+
+
+def test_manual_help_documents_what_the_reader_takes(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["manual", "--help"]) == 0
+    help_text = capsys.readouterr().out
+    for word in ("time_s", "speed_mm_s", "steer_rad", "steer_deg", "'-10 deg'", "v_max",
+                 "theta_max", "Every bad row"):
+        assert word in help_text, word
+    # the example of the help, and the header the old help documented, both run
+    example = help_text.split("Example:\n", 1)[1].split("\n\n", 1)[0]
+    cmds = tmp_path / "example.csv"
+    cmds.write_text("\n".join(line.strip() for line in example.splitlines()) + "\n")
+    argv = ["manual", str(cmds), "--d", "65", "--p", "900", "--t-max", "1", "--json"]
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["outcome"] == "timeout"
+    cmds.write_text("time_s,speed_mm_s,steer_rad\n0,100,0\n0.5,100,10 deg\n")
+    assert main(argv) == 0
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        ("heading-bias=2deg", "did you mean 'heading:bias=2deg'?"),
+        ("SF1:bias=1e999", "is not finite"),
+        ("SF1:dropout@1e999", "must be finite"),
+        ("SF1:dropuot", "did you mean 'dropout'?"),
+    ],
+)
+def test_sim_fault_errors(spec: str, message: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sim", "paper", "--d", "65", "--p", "900", "--fault", spec]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("baliza sim: error: --fault: bad fault spec") and message in err
+
+
+def test_scenario_faults_are_injected_like_fault_options(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with_faults, plain = tmp_path / "f.yaml", tmp_path / "p.yaml"
+    with_faults.write_text("paper: {d: 65, p: 900}\n"
+                           "faults: ['SR3:stuck=1000', 'heading:bias=3deg@16-']\n")
+    plain.write_text("paper: {d: 65, p: 900}\n")
+    runs = []
+    for argv in (["--scenario", str(with_faults)], ["--scenario", str(plain)],
+                 ["--scenario", str(plain), "--fault", "SR3:stuck=1000",
+                  "--fault", "heading:bias=3deg@16-"]):
+        assert main(["sim", "paper", *argv, "--json"]) == 0
+        runs.append(json.loads(capsys.readouterr().out))
+    assert runs[0] == runs[2] and runs[0] != runs[1]
+
+
+def test_sim_bad_scenario_numbers_and_nesting(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "s.yaml"
+    for text, where in [("paper: {d: 65, p: 900}\nadd: " + "[" * 400 + "]" * 400 + "\n", ":2:"),
+                        ("paper: {d: 65, p: .inf}\n", ":1:16:"),
+                        ("paper: {d: 65, p: 900}\nfaults: [SF1:bias=1e999]\n", ":2:10:")]:
+        bad.write_text(text)
+        assert main(["sim", "paper", "--scenario", str(bad)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"{bad}{where}") and "Traceback" not in err
+
+
+def test_sim_help_lists_the_fault_vocabulary(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sim", "--help"]) == 0
+    out = capsys.readouterr().out
+    for word in ("SENSOR:KIND[=VALUE][@T0-T1]", "dropout", "stuck[=V]", "spike=P", "bias=V",
+                 "drift=V", "latency=T", "deg", "ms"):
+        assert word in out, word

@@ -17,7 +17,8 @@ def add_world_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise", action="store_true", help="sensor noise on (default off)")
     p.add_argument("--seed", type=int, default=0, help="seed of all randomness (default 0)")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
-                   help="inject a sensor fault, e.g. 'SF1:dropout@2-3.5' (repeatable)")
+                   help="inject a sensor fault, e.g. 'SF1:dropout@2-3.5' (repeatable; the "
+                   "fault specs are below; a scenario file's faults are added)")
     p.add_argument("--world", action="append", default=[], metavar="KEY=VALUE",
                    help="paper-layout option: kerb_gap, start_offset, rear_misalign=DY,DPHI, "
                    "front_misalign=DY,DPHI, start_lateral [mm], start_heading [rad]")
@@ -25,6 +26,20 @@ def add_world_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--t-max", type=float, default=120.0, help="time limit [s]")
     p.add_argument("--plot", metavar="FILE", help="trajectory figure (.png or .svg)")
     p.add_argument("--sensors-plot", metavar="FILE", help="sensor time-series figure")
+
+
+def wrapped(text: str) -> str:
+    """``text`` as a paragraph of 79 columns (descriptions of raw-formatted help)."""
+    import textwrap
+
+    return textwrap.fill(text, 79, break_on_hyphens=False)
+
+
+def fault_epilog() -> str:
+    """The fault vocabulary, for the ``--help`` of the closed-loop commands."""
+    from baliza.sim.faults import describe_faults
+
+    return describe_faults()
 
 
 def check_numbers(args: argparse.Namespace) -> None:
@@ -41,11 +56,27 @@ def check_numbers(args: argparse.Namespace) -> None:
     opt.plot_file("plot", getattr(args, "plot", None))
     opt.plot_file("sensors_plot", getattr(args, "sensors_plot", None))
     opt.integer("seed", args.seed, lo=0, hi=2**63 - 1)
+    check_faults(args.fault)
+
+
+def check_faults(specs: list[str]) -> None:
+    """``--fault SPEC``: every spec parses (the one fault vocabulary of ``sim.faults``)."""
+    from baliza.main import UsageError
+    from baliza.sim import FaultSet, FaultSpecError
+
+    for spec in specs:
+        try:
+            FaultSet.parse(spec)
+        except FaultSpecError as exc:
+            raise UsageError(f"--fault: {exc}") from None
 
 
 def build_world(args: argparse.Namespace, table: Any) -> Any:
+    """``(world, scenario, faults)`` of the options: a scenario file (``scenario`` is
+    ``None``) or the paper layout; ``faults`` are the fault specs to inject: a scenario
+    file's, then ``--fault``'s."""
     from baliza.main import UsageError
-    from baliza.sim import load_scenario
+    from baliza.sim.scenario import read_scenario
     from baliza.verify.closedloop.world import (
         Scenario,
         paper_world,
@@ -58,28 +89,33 @@ def build_world(args: argparse.Namespace, table: Any) -> Any:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.scenario:
-        return load_scenario(args.scenario), None
+        loaded = read_scenario(args.scenario)
+        return loaded.world, None, [*loaded.faults, *args.fault]
     sc = Scenario(args.d, args.p, noise=args.noise, seed=args.seed, faults=tuple(args.fault),
                   world=extra, dt=args.dt, t_max=args.t_max)
     try:
-        return paper_world(sc, vehicle_of(table) if table is not None else None), sc
+        return (paper_world(sc, vehicle_of(table) if table is not None else None), sc,
+                list(args.fault))
     except ValueError as exc:
         raise UsageError(str(exc)) from None
 
 
-def run_and_report(args: argparse.Namespace, controller: Any, table: Any) -> int:
+def run_and_report(args: argparse.Namespace, controller: Any, table: Any,
+                   prebuilt: tuple[Any, Any, list[str]] | None = None) -> int:
+    """Run ``controller`` in the world of ``args`` (or ``prebuilt``, the result of
+    :func:`build_world`) and print the outcome."""
     from baliza.main import UsageError
     from baliza.sim import FaultSpecError, ScenarioError, run
     from baliza.verify.closedloop.world import table_acceptance, vehicle_of
 
     check_numbers(args)
     try:
-        world, sc = build_world(args, table)
+        world, sc, faults = build_world(args, table) if prebuilt is None else prebuilt
         outcome = run(
             controller, world,
             vehicle=vehicle_of(table) if table is not None else None,
             dt=args.dt, t_max=args.t_max, noise=args.noise, seed=args.seed,
-            faults=list(args.fault) or None,
+            faults=faults or None,
             acceptance=table_acceptance(table) if table is not None else None,
         )
     except (ScenarioError, FaultSpecError) as exc:

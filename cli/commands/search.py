@@ -19,6 +19,8 @@ DEFAULT_BUDGET = 100
 
 def add_parser(sub: Any) -> None:
     """Register the ``search`` sub-command."""
+    from baliza.commands._closedloop import fault_epilog, wrapped
+    from baliza.sim.faults import describe_search_faults
     from baliza.verify.closedloop.properties import PROPERTIES
     from baliza.verify.closedloop.search import METHODS
     from baliza.verify.closedloop.space import FAULT_MENU, FLOAT_DIMS, PRESETS
@@ -26,15 +28,19 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser(
         "search",
         help="search the closed loop for a counterexample to the table's properties",
-        description="Run RULES in the simulator over a space of scenarios (d, p, start pose, "
-        "kerb, parked-car misalignment, noise, sensor faults) looking for a collision, an "
-        "accepted maneuver that misses the table's acceptance criteria, a refusal of a "
-        "feasible gap, a controller error or a timeout. Deterministic for a given --seed. "
-        "Exit 1 with a counterexample (and the 'baliza sim' command replaying it), 0 when "
-        "none was found within the budget, 2 on invalid input.",
-        epilog=f"properties: {', '.join(PROPERTIES)}; space presets: {', '.join(PRESETS)}; "
-        f"dimensions: {', '.join(FLOAT_DIMS)}, noise, seed, faults, max_faults, fault_time; "
-        f"fault menu: {', '.join(FAULT_MENU)}",
+        description=wrapped(
+            "Run RULES in the simulator over a space of scenarios (d, p, start pose, kerb, "
+            "parked-car misalignment, noise, sensor faults) looking for a collision, an "
+            "accepted maneuver that misses the table's acceptance criteria, a refusal of a "
+            "feasible gap, a controller error or a timeout. Deterministic for a given --seed. "
+            "Exit 1 with a counterexample (and the 'baliza sim' command replaying it), 0 when "
+            "none was found within the budget or the time limit, 2 on invalid input."),
+        epilog="\n".join([
+            wrapped(f"properties: {', '.join(PROPERTIES)}; space presets: {', '.join(PRESETS)}; "
+                    f"dimensions: {', '.join(FLOAT_DIMS)}, noise, seed, faults, max_faults, "
+                    f"fault_time; the faults preset's menu: {', '.join(FAULT_MENU)}"),
+            "", describe_search_faults(), "", fault_epilog()]),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("rules", metavar="RULES", help="rule file or bundled table name")
     p.add_argument("--method", choices=METHODS, default="hypothesis",
@@ -44,7 +50,9 @@ def add_parser(sub: Any) -> None:
                    help=f"simulations of the search phase (default {DEFAULT_BUDGET}, or "
                    "unlimited with --time)")
     p.add_argument("--time", type=float, default=None, metavar="S",
-                   help="wall-time limit in seconds (shrinking included)")
+                   help="wall-time limit in seconds, shrinking included; it holds inside a "
+                   "simulation too: one still running at the limit is stopped, not judged, "
+                   "and the search ends 'stopped by the time limit'")
     p.add_argument("--shrink-budget", type=int, default=100, metavar="N",
                    help="simulations spent shrinking a counterexample (default 100)")
     p.add_argument("--seed", type=int, default=0, help="seed of the search (default 0)")
@@ -52,7 +60,7 @@ def add_parser(sub: Any) -> None:
                    help="space file (YAML or JSON) or preset name (default: paper)")
     p.add_argument("--range", action="append", default=[], metavar="NAME=LO,HI",
                    help="override one dimension, e.g. 'p=600,960', 'start_heading=-1 deg,"
-                   "1 deg', 'noise=both', 'faults=dropout,stuck' (repeatable)")
+                   "1 deg', 'noise=both', 'faults=dropout,heading:bias' (repeatable)")
     p.add_argument("--property", action="extend", nargs="+", default=None, metavar="NAME",
                    help="only these properties (default: all)")
     p.add_argument("--refusal-margin", type=float, default=None, metavar="MM",

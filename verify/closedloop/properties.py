@@ -205,7 +205,16 @@ class PropertyJudge:
         return out
 
     def judge(self, sc: Scenario, outcome: Outcome) -> Judgement:
-        """Judge one run of scenario ``sc``."""
+        """Judge one run of scenario ``sc``.
+
+        Raises
+        ------
+        ValueError
+            For a run ``stopped`` by a wall-clock deadline (:func:`sim.loop.run`):
+            it did not end, so it violates nothing and satisfies nothing.
+        """
+        if outcome.kind == "stopped":
+            raise ValueError("a run stopped by the wall-clock deadline cannot be judged")
         viol: list[Violation] = []
         rob: dict[str, float] = {}
         clearance = float(outcome.metrics.min_clearance_overall)

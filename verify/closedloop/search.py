@@ -22,8 +22,16 @@ database is off unless a directory is given (``db``), so two runs with the same
 arguments run the same simulations. The budget is a number of simulations of
 the search phase (``budget``) and/or wall seconds (``time_s``, covering
 shrinking too); shrinking has its own budget in simulations
-(``shrink_budget``). Simulations are cached by their replay command, so a
-scenario shrinking revisits is not simulated (nor counted) twice.
+(``shrink_budget``). The time limit holds inside a simulation as well: every
+simulation gets the search's wall-clock deadline (:func:`sim.loop.run`), and one
+still running when it passes ends ``stopped`` -- it is neither judged (so never a
+counterexample nor a ``no-timeout`` violation) nor counted, and the search ends
+"stopped by time" (:attr:`SearchResult.interrupted`). Only the recorded re-run of
+a counterexample already found may pass the limit, by at most twice the time its
+simulation took plus a second (:data:`REPLAY_GRACE_S`); a re-run cut off there
+leaves the counterexample without its trace. Simulations are cached by their
+replay command, so a scenario shrinking revisits is not simulated (nor counted)
+twice.
 
 The result (:class:`SearchResult`) carries the counterexample as the exact
 ``baliza sim`` command that replays it; :func:`replay` re-runs it and
@@ -52,6 +60,10 @@ from baliza.verify.closedloop.world import Scenario, build_world, simulate
 
 METHODS: tuple[str, ...] = ("hypothesis", "random", "guided")
 
+#: Seconds past the time limit (on top of twice the simulation's own time) allowed
+#: for the recorded re-run of a counterexample found before the limit.
+REPLAY_GRACE_S = 1.0
+
 
 class _Stop(BaseException):
     """The budget is spent (a BaseException, so Hypothesis does not treat it as a failure)."""
@@ -70,6 +82,7 @@ class Evaluation:
     outcome: Outcome
     judgement: Judgement
     index: int  # 1-based simulation count when it ran
+    seconds: float = 0.0  # wall time of the simulation
 
 
 @dataclass(frozen=True)
@@ -144,6 +157,9 @@ class SearchResult:
         ended on its own).
     rules : str
         The rule file or table name, as given (replay commands use it).
+    interrupted : int
+        Simulations stopped by the time limit before they ended (0 or 1; not
+        counted in ``examples`` nor in ``outcomes``, never judged).
     """
 
     method: str
@@ -163,6 +179,7 @@ class SearchResult:
     t_max: float = 120.0
     cache_hits: int = 0
     outcomes: Mapping[str, int] = field(default_factory=dict)
+    interrupted: int = 0
 
     @property
     def found(self) -> bool:
@@ -185,6 +202,7 @@ class SearchResult:
             "dt": self.dt,
             "t_max": self.t_max,
             "stopped_by": self.stopped_by,
+            "interrupted": self.interrupted,
             "outcomes": dict(self.outcomes),
             "counterexample": None if self.counterexample is None
             else self.counterexample.to_json(),
@@ -229,7 +247,10 @@ class Runner:
         self.first: Evaluation | None = None
         self.on_eval = on_eval
         self.outcomes: dict[str, int] = {}
+        self.interrupted = 0
         self.t0 = time.perf_counter()
+        #: wall-clock deadline of every simulation (``time.perf_counter`` value)
+        self.deadline = None if time_s is None else self.t0 + time_s
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.t0
@@ -255,14 +276,21 @@ class Runner:
             self.hits += 1
             return hit
         self._check_limits()
-        outcome = simulate(self.table, sc, record=False)
+        started = time.perf_counter()
+        outcome = simulate(self.table, sc, record=False, deadline=self.deadline)
+        seconds = time.perf_counter() - started
+        if outcome.kind == "stopped":  # the time limit passed inside the simulation
+            self.interrupted += 1
+            self.stopped_by = "time"
+            raise _Stop
         self.sims += 1
         if self.shrinking:
             self.shrink_sims += 1
         else:
             self.search_sims += 1
         self.outcomes[outcome.kind] = self.outcomes.get(outcome.kind, 0) + 1
-        ev = Evaluation(dict(values), sc, outcome, self.judge.judge(sc, outcome), self.sims)
+        ev = Evaluation(dict(values), sc, outcome, self.judge.judge(sc, outcome), self.sims,
+                        seconds)
         self.cache[key] = ev
         if self.on_eval is not None:
             self.on_eval(ev)
@@ -275,6 +303,25 @@ class Runner:
         if self.first is None:
             self.first = ev
             self.shrinking = True
+
+    def record(self, ev: Evaluation) -> Outcome:
+        """The recorded re-run of ``ev`` (its trace, for the report).
+
+        Under a time limit the re-run may pass it by at most ``2 * ev.seconds +
+        REPLAY_GRACE_S``; cut off there, ``ev``'s own (unrecorded) outcome is
+        returned.
+        """
+        deadline = None
+        if self.deadline is not None:
+            deadline = (max(self.deadline, time.perf_counter()) + 2 * ev.seconds
+                        + REPLAY_GRACE_S)
+        recorded = simulate(self.table, ev.scenario, record=True, deadline=deadline)
+        if recorded.kind == "stopped":
+            return ev.outcome
+        if recorded.final_pose != ev.outcome.final_pose:  # pragma: no cover - determinism
+            raise RuntimeError("the recorded re-run differs from the search run: "
+                               "the simulation is not deterministic")
+        return recorded
 
 
 # -- methods -------------------------------------------------------------------------
@@ -489,17 +536,15 @@ def search(
         assert primary is not None
         v = next((x for x in best.judgement.violations if x.property == primary.property),
                  primary)
-        recorded = simulate(table, best.scenario, record=True)
-        if recorded.final_pose != best.outcome.final_pose:  # pragma: no cover - determinism
-            raise RuntimeError("the recorded re-run differs from the search run: "
-                               "the simulation is not deterministic")
+        recorded = runner.record(best)
         cex = Counterexample(v.property, v.message, space.searched(best.values),
                              best.scenario, recorded, best.scenario.replay_command(rules),
                              runner.first.index, best is not runner.first)
     stopped = runner.stopped_by if cex is None else "found"
     return SearchResult(method, tuple(properties), space, runner.sims, runner.search_sims,
                         runner.shrink_sims, runner.elapsed(), seed, budget, time_s, cex,
-                        stopped, rules, dt, t_max, runner.hits, dict(runner.outcomes))
+                        stopped, rules, dt, t_max, runner.hits, dict(runner.outcomes),
+                        runner.interrupted)
 
 
 # -- replay and report --------------------------------------------------------------
@@ -586,9 +631,11 @@ def format_result(result: SearchResult, table: Table) -> str:
     cex = result.counterexample
     if cex is None:
         limit = {"budget": f"the budget of {result.budget} simulations",
-                 "time": f"the time limit of {result.time_s} s",
+                 "time": f"the time limit of {result.time_s or 0:g} s",
                  "exhausted": "the method's own end"}.get(result.stopped_by, result.stopped_by)
-        lines.append(f"no counterexample found (stopped by {limit})")
+        cut = (f"; {result.interrupted} simulation still running at the limit was stopped "
+               "and not judged" if result.interrupted else "")
+        lines.append(f"no counterexample found (stopped by {limit}{cut})")
         return "\n".join(lines)
     rep = counterexample_report(table, cex)
     lines.append(f"COUNTEREXAMPLE: {cex.property} violated: {cex.message}")

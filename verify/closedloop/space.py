@@ -36,8 +36,13 @@ Dimensions (units mm, rad, s):
     Which of ``false`` / ``true`` may be chosen; ``seed`` the range of run seeds
     (used only with noise or random spikes).
 ``faults``
-    Names from :data:`FAULT_MENU`; up to ``max_faults`` faults per run, each
-    with a generated sensor, value and window inside ``fault_time``.
+    Search faults in the simulator's one fault vocabulary
+    (:func:`sim.faults.search_fault`): ``KIND`` (on the kind's default sensors)
+    or ``SENSOR:KIND``, e.g. ``dropout``, ``heading:bias``, ``SF*:stuck``; the
+    older ``beam-bias``, ``heading-bias``, ``odometer-drift`` still work. Up to
+    ``max_faults`` faults per run, each with a generated sensor, value (within
+    the kind's search range for the sensor) and window inside ``fault_time``.
+    :data:`FAULT_MENU` is the menu of the ``faults`` preset.
 
 Speed scaling is not a dimension: the speeds are parameters of the table
 (``v_search``, ``v_slow``), evaluated at load time, and ``baliza sim`` has no
@@ -47,9 +52,11 @@ way to override them, so a scaled run could not be replayed by command.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
-from collections.abc import Mapping, Sequence
+import re
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -58,11 +65,30 @@ from baliza.rules.errors import Loc, RuleError
 from baliza.rules.evaluate import compile_scalar
 from baliza.rules.expr import Symbol, parse_expr
 from baliza.rules.model import Table
+from baliza.sim.errors import FaultSpecError
+from baliza.sim.faults import search_fault
 from baliza.verify.closedloop.world import Scenario
 
 
 class SpaceError(ValueError):
-    """A bad search space (file, option or range); the CLI exits 2."""
+    """A bad search space (file, option or range); the CLI exits 2.
+
+    ``path`` is where in the space data the problem is (keys and list indices;
+    empty: unknown or the whole document), so :func:`load_space` can give the
+    file's line and column.
+    """
+
+    def __init__(self, message: str, path: tuple[str | int, ...] = ()) -> None:
+        super().__init__(message)
+        self.path = path
+
+
+#: Largest space file read [bytes].
+MAX_BYTES = 1_000_000
+#: Deepest nesting of lists and maps in a JSON space file (YAML: ``rules.yamlnode``).
+MAX_DEPTH = 40
+#: Longest number literal in a JSON space file [characters].
+MAX_NUMBER_CHARS = 400
 
 
 @dataclass(frozen=True)
@@ -102,15 +128,18 @@ class FaultTemplate:
     kind : str
         Fault kind of :mod:`sim.faults`.
     sensors : tuple of str
-        Sensors (or groups) it may hit.
+        Sensors it may hit.
     value : Interval or None
         Range of the fault value (unit of :mod:`sim.faults`: mm, rad, s, or a
         probability); ``None`` for ``dropout``.
+    name : str
+        The canonical search name (``KIND`` or ``SENSOR:KIND``).
     """
 
     kind: str
     sensors: tuple[str, ...]
     value: Interval | None
+    name: str = ""
 
     def spec(self, sensor: str, value: float | None, t0: float, t1: float) -> str:
         """The fault spec string (``sim.faults`` syntax) for generated parameters."""
@@ -118,18 +147,27 @@ class FaultTemplate:
         return f"{sensor}:{body}@{float(t0)!r}-{float(t1)!r}"
 
 
-_DEG = math.pi / 180.0
+@functools.lru_cache(maxsize=256)
+def fault_template(name: str) -> FaultTemplate:
+    """The template of search fault ``name`` (:func:`sim.faults.search_fault`).
 
-#: The fault menu: what a fault-enabled space may inject.
+    Raises
+    ------
+    SpaceError
+        An unknown name (with a suggestion) or one the search cannot draw.
+    """
+    try:
+        sf = search_fault(name)
+    except FaultSpecError as exc:
+        raise SpaceError(exc.reason) from None
+    value = None if sf.value_range is None else Interval(*sf.value_range)
+    return FaultTemplate(sf.kind, sf.sensors, value, sf.name)
+
+
+#: The menu of the ``faults`` preset: canonical name -> template.
 FAULT_MENU: Mapping[str, FaultTemplate] = {
-    "dropout": FaultTemplate("dropout", ("SF1", "SR1", "SF3", "SR3"), None),
-    "stuck": FaultTemplate("stuck", ("SF1", "SR1", "SF3", "SR3"), Interval(20.0, 4000.0)),
-    "spike": FaultTemplate("spike", ("SF1", "SR1", "SF3", "SR3"), Interval(0.0, 0.2)),
-    "beam-bias": FaultTemplate("bias", ("SF1", "SR1", "SF3", "SR3"), Interval(-30.0, 30.0)),
-    "heading-bias": FaultTemplate("bias", ("heading",), Interval(-3 * _DEG, 3 * _DEG)),
-    "latency": FaultTemplate("latency", ("SF1", "SR1", "SR3", "heading"), Interval(0.0, 0.5)),
-    "odometer-drift": FaultTemplate("drift", ("odometer",), Interval(-20.0, 20.0)),
-}
+    t.name: t for t in map(fault_template, ("dropout", "stuck", "spike", "bias", "heading:bias",
+                                             "latency", "odometer:drift"))}
 
 #: Shortest and longest window of a generated fault [s].
 FAULT_DURATION = Interval(0.2, 10.0)
@@ -226,19 +264,23 @@ class SearchSpace:
 
     def __post_init__(self) -> None:
         if not self.noise or any(not isinstance(n, bool) for n in self.noise):
-            raise SpaceError("noise must be true, false or [false, true]")
+            raise SpaceError("noise must be true, false or [false, true]", ("noise",))
         lo, hi = self.seed
         if not (0 <= lo <= hi < 2**32):
-            raise SpaceError(f"seed range [{lo}, {hi}] must be within [0, 2**32)")
-        for f in self.faults:
-            if f not in FAULT_MENU:
-                raise SpaceError(f"unknown fault {f!r}; the menu is {', '.join(FAULT_MENU)}")
+            raise SpaceError(f"seed range [{lo}, {hi}] must be within [0, 2**32)", ("seed",))
+        names = [fault_template(f).name for f in self.faults]
+        if names != list(self.faults):
+            # canonical names, so equal spaces compare (and report) equal
+            object.__setattr__(self, "faults", tuple(names))
+        if len(set(names)) != len(names):
+            dup = next(n for n in names if names.count(n) > 1)
+            raise SpaceError(f"fault {dup!r} is listed twice", ("faults",))
         if not 0 <= self.max_faults <= 4:
-            raise SpaceError("max_faults must be in 0..4")
+            raise SpaceError("max_faults must be in 0..4", ("max_faults",))
         if self.d.lo <= 0 or self.p.lo <= 0:
-            raise SpaceError("d and p must be positive")
+            raise SpaceError("d and p must be positive", ("d" if self.d.lo <= 0 else "p",))
         if self.fault_time.lo < 0:
-            raise SpaceError("fault_time must be >= 0")
+            raise SpaceError("fault_time must be >= 0", ("fault_time",))
 
     # -- structure -------------------------------------------------------------
 
@@ -377,7 +419,7 @@ class SearchSpace:
 
         @st.composite
         def one(draw: Any) -> str:
-            tpl = FAULT_MENU[draw(st.sampled_from(self.faults))]
+            tpl = fault_template(draw(st.sampled_from(self.faults)))
             sensor = draw(st.sampled_from(tpl.sensors))
             value = None
             if tpl.value is not None:
@@ -418,7 +460,7 @@ class SearchSpace:
             present, k, s, val, t0u, du = (next(it) for _ in range(6))
             if present < 0.5:
                 continue
-            tpl = FAULT_MENU[self.faults[_pick(k, len(self.faults))]]
+            tpl = fault_template(self.faults[_pick(k, len(self.faults))])
             sensor = tpl.sensors[_pick(s, len(tpl.sensors))]
             value = tpl.value.at(val) if tpl.value is not None else None
             t0 = self.fault_time.at(t0u)
@@ -462,12 +504,25 @@ def _constant_env(table: Table) -> tuple[dict[str, Symbol], dict[str, float]]:
     return {k: Symbol(k, "const" if k in CONSTANTS else "param") for k in consts}, consts
 
 
+def _short(v: Any, limit: int = 40) -> str:
+    """``repr(v)`` cut for messages (a 400-digit number, a deep list)."""
+    try:
+        text = repr(v)
+    except (ValueError, RecursionError):
+        return "a value too large to print"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def _number(value: Any, table: Table, where: str) -> float:
     """A bound: a number or an expression over the table's constants."""
     if isinstance(value, bool):
         raise SpaceError(f"{where}: expected a number, got {value!r}")
     if isinstance(value, (int, float)):
-        out = float(value)
+        try:
+            out = float(value)
+        except OverflowError:
+            raise SpaceError(f"{where}: {_short(value)} is too large (not a finite "
+                             "float)") from None
     elif isinstance(value, str):
         scope, env = _constant_env(table)
         try:
@@ -478,9 +533,9 @@ def _number(value: Any, table: Table, where: str) -> float:
         except (ArithmeticError, ValueError) as exc:
             raise SpaceError(f"{where}: cannot evaluate {value!r}: {exc}") from None
     else:
-        raise SpaceError(f"{where}: expected a number or an expression, got {value!r}")
+        raise SpaceError(f"{where}: expected a number or an expression, got {_short(value)}")
     if not math.isfinite(out):
-        raise SpaceError(f"{where}: {value!r} is not finite")
+        raise SpaceError(f"{where}: {_short(value)} is not finite")
     return out
 
 
@@ -488,7 +543,13 @@ def _interval(value: Any, table: Table, where: str) -> Interval:
     if isinstance(value, (list, tuple)):
         if len(value) != 2:
             raise SpaceError(f"{where}: expected [lo, hi], got {len(value)} items")
-        lo, hi = (_number(v, table, f"{where}[{i}]") for i, v in enumerate(value))
+        bounds = []
+        for i, v in enumerate(value):
+            try:
+                bounds.append(_number(v, table, f"{where}[{i}]"))
+            except SpaceError as exc:
+                raise SpaceError(str(exc), (i,)) from None
+        lo, hi = bounds
     else:
         lo = hi = _number(value, table, where)
     try:
@@ -500,46 +561,58 @@ def _interval(value: Any, table: Table, where: str) -> Interval:
 def _parse_entries(items: Mapping[str, Any], table: Table, source: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in items.items():
-        where = f"{source}: {key}"
-        if key not in SPACE_KEYS:
-            raise SpaceError(f"{where}: unknown dimension; expected one of "
-                             f"{', '.join(SPACE_KEYS)}")
-        if key == "preset":
-            continue
-        if key in FLOAT_DIMS:
-            if key == "start_offset" and value is None:
-                out[key] = None
-            else:
-                out[key] = _interval(value, table, where)
-        elif key == "fault_time":
-            out[key] = _interval(value, table, where)
-        elif key == "noise":
-            vals = value if isinstance(value, list) else [value]
-            if not vals or not all(isinstance(v, bool) for v in vals):
-                raise SpaceError(f"{where}: expected true, false or [false, true]")
-            out[key] = tuple(sorted(set(vals)))
-        elif key == "seed":
-            vals = value if isinstance(value, list) else [value, value]
-            if (len(vals) != 2 or not all(isinstance(v, int) and not isinstance(v, bool)
-                                          for v in vals)):
-                raise SpaceError(f"{where}: expected an integer or [lo, hi]")
-            out[key] = (int(vals[0]), int(vals[1]))
-        elif key == "faults":
-            vals = value if isinstance(value, list) else [value]
-            if not all(isinstance(v, str) for v in vals):
-                raise SpaceError(f"{where}: expected names from {', '.join(FAULT_MENU)}")
-            unknown = [v for v in vals if v not in FAULT_MENU]
-            if unknown:
-                raise SpaceError(f"{where}: unknown fault {unknown[0]!r}; the menu is "
-                                 f"{', '.join(FAULT_MENU)}")
-            out[key] = tuple(vals)
-        elif key == "max_faults":
-            if not isinstance(value, int) or isinstance(value, bool):
-                raise SpaceError(f"{where}: expected an integer")
-            out[key] = value
+        try:
+            _parse_entry(out, key, value, table, source)
+        except SpaceError as exc:
+            raise SpaceError(str(exc), (key, *exc.path)) from None
     if out.get("faults") and "max_faults" not in out:
         out["max_faults"] = 1
     return out
+
+
+def _parse_entry(out: dict[str, Any], key: str, value: Any, table: Table, source: str) -> None:
+    """Parse one ``key: value`` of a space into ``out`` (raises :class:`SpaceError`)."""
+    where = f"{source}: {key}"
+    if key not in SPACE_KEYS:
+        raise SpaceError(f"{where}: unknown dimension; expected one of "
+                         f"{', '.join(SPACE_KEYS)}")
+    if key == "preset":
+        return
+    if key in FLOAT_DIMS:
+        if key == "start_offset" and value is None:
+            out[key] = None
+        else:
+            out[key] = _interval(value, table, where)
+    elif key == "fault_time":
+        out[key] = _interval(value, table, where)
+    elif key == "noise":
+        vals = value if isinstance(value, list) else [value]
+        if not vals or not all(isinstance(v, bool) for v in vals):
+            raise SpaceError(f"{where}: expected true, false or [false, true]")
+        out[key] = tuple(sorted(set(vals)))
+    elif key == "seed":
+        vals = value if isinstance(value, list) else [value, value]
+        if (len(vals) != 2 or not all(isinstance(v, int) and not isinstance(v, bool)
+                                      for v in vals)):
+            raise SpaceError(f"{where}: expected an integer or [lo, hi]")
+        out[key] = (int(vals[0]), int(vals[1]))
+    elif key == "faults":
+        vals = value if isinstance(value, list) else [value]
+        if not all(isinstance(v, str) for v in vals):
+            raise SpaceError(f"{where}: expected fault names (KIND or SENSOR:KIND), e.g. "
+                             f"{', '.join(FAULT_MENU)}")
+        names = []
+        for i, v in enumerate(vals):
+            try:
+                names.append(fault_template(v).name)
+            except SpaceError as exc:
+                raise SpaceError(f"{where}: {exc}",
+                                 (i,) if isinstance(value, list) else ()) from None
+        out[key] = tuple(names)
+    elif key == "max_faults":
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise SpaceError(f"{where}: expected an integer")
+        out[key] = value
 
 
 def preset_space(name: str, table: Table) -> SearchSpace:
@@ -553,20 +626,46 @@ def preset_space(name: str, table: Table) -> SearchSpace:
         raise SpaceError(f"preset {name} for table {table.id}: {exc}") from None
 
 
-def space_from_data(data: Any, table: Table, source: str = "<space>") -> SearchSpace:
-    """A space from plain data: an optional ``preset`` plus dimension overrides."""
-    if not isinstance(data, dict):
-        raise SpaceError(f"{source}: a space file must be a mapping of dimension: range")
-    preset = data.get("preset", "paper")
-    if not isinstance(preset, str):
-        raise SpaceError(f"{source}: preset must be a name")
-    base = preset_space(preset, table)
+Locator = Callable[[tuple[str | int, ...]], tuple[int, int] | None]
+
+
+def space_from_data(data: Any, table: Table, source: str = "<space>",
+                    locate: Locator | None = None) -> SearchSpace:
+    """A space from plain data: an optional ``preset`` plus dimension overrides.
+
+    ``locate`` maps the path of a problem (:attr:`SpaceError.path`) to its
+    ``(line, col)`` in the file, so messages read ``FILE:LINE:COL: ...``.
+    """
     try:
-        return base.with_ranges(data, table, source)
-    except SpaceError:
-        raise
-    except (TypeError, ValueError) as exc:
-        raise SpaceError(f"{source}: {exc}") from None
+        if not isinstance(data, dict):
+            raise SpaceError(f"{source}: a space file must be a mapping of dimension: range")
+        preset = data.get("preset", "paper")
+        if not isinstance(preset, str):
+            raise SpaceError(f"{source}: preset must be a name", ("preset",))
+        try:
+            base = preset_space(preset, table)
+        except SpaceError as exc:
+            raise SpaceError(str(exc), ("preset",)) from None
+        try:
+            return base.with_ranges(data, table, source)
+        except SpaceError:
+            raise
+        except (TypeError, ValueError) as exc:
+            raise SpaceError(f"{source}: {exc}") from None
+    except SpaceError as exc:
+        raise _located(exc, source, locate) from None
+
+
+def _located(exc: SpaceError, source: str, locate: Locator | None) -> SpaceError:
+    """``exc`` with ``source:line:col: `` in front (``source: `` when the line is unknown)."""
+    msg = str(exc)
+    prefix = f"{source}: "
+    if msg.startswith(prefix):
+        msg = msg[len(prefix):]
+    where = locate(exc.path) if (locate is not None and exc.path) else None
+    if where is None:
+        return SpaceError(f"{source}: {msg}", exc.path)
+    return SpaceError(f"{source}:{where[0]}:{where[1]}: {msg}", exc.path)
 
 
 def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
@@ -578,20 +677,105 @@ def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return out
 
 
+_JSON_TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"|[\[\]{}]|\d{' + str(MAX_NUMBER_CHARS + 1) + ",}")
+
+
+def _clip_digits(msg: str) -> str:
+    """``msg`` with runs of more than 40 digits cut (a 5000-digit number echoed back)."""
+    return re.sub(r"\d{41,}", lambda m: f"{m.group()[:20]}...({len(m.group())} digits)", msg)
+
+
+def _line_col(text: str, offset: int) -> tuple[int, int]:
+    return text.count("\n", 0, offset) + 1, offset - (text.rfind("\n", 0, offset) + 1) + 1
+
+
+def _json_prescan(text: str, source: str) -> None:
+    """Refuse what ``json.loads`` cannot take (too deep: RecursionError; a huge integer:
+    ValueError), with the position."""
+    depth = 0
+    for m in _JSON_TOKEN.finditer(text):
+        tok = m.group()
+        if tok in "[{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                line, col = _line_col(text, m.start())
+                raise SpaceError(f"{source}:{line}:{col}: lists and maps nested more than "
+                                 f"{MAX_DEPTH} deep")
+        elif tok in "]}":
+            depth -= 1
+        elif tok[0].isdigit():
+            line, col = _line_col(text, m.start())
+            raise SpaceError(f"{source}:{line}:{col}: a number of more than "
+                             f"{MAX_NUMBER_CHARS} digits is too long")
+
+
+def _json_locator(text: str) -> Locator:
+    """``path -> (line, col)`` of the value at ``path`` in JSON ``text`` (valid JSON)."""
+    decoder = json.JSONDecoder()
+    ws = re.compile(r"[ \t\n\r]*")
+
+    def skip(i: int) -> int:
+        m = ws.match(text, i)
+        return m.end() if m else i
+
+    def locate(path: tuple[str | int, ...]) -> tuple[int, int] | None:
+        i = skip(0)
+        try:
+            for part in path:
+                ch = text[i]
+                if ch == "{" and isinstance(part, str):
+                    i = skip(i + 1)
+                    while text[i] != "}":
+                        key, j = decoder.raw_decode(text, i)
+                        j = skip(skip(j) + 1)  # past ':'
+                        if key == part:
+                            i = j
+                            break
+                        _, j = decoder.raw_decode(text, j)
+                        j = skip(j)
+                        i = skip(j + 1) if text[j] == "," else j
+                    else:
+                        break
+                elif ch == "[" and isinstance(part, int):
+                    i = skip(i + 1)
+                    for _ in range(part):
+                        if text[i] == "]":
+                            break
+                        _, j = decoder.raw_decode(text, i)
+                        j = skip(j)
+                        i = skip(j + 1) if text[j] == "," else j
+                else:
+                    break
+        except (IndexError, ValueError, RecursionError):
+            return None
+        return _line_col(text, i)
+
+    return locate
+
+
 def load_space(path: str | Path, table: Table) -> SearchSpace:
     """Read a space file (``.json`` or YAML 1.2; duplicate keys rejected).
+
+    Problems are reported as ``FILE:LINE:COL: ...`` where the file has a line for
+    them: syntax, nesting deeper than :data:`MAX_DEPTH`, numbers too long or not
+    finite (``.inf``, ``NaN``, ``1e999``), unknown dimensions, bad ranges.
 
     Raises
     ------
     SpaceError
-        Unreadable file, bad syntax, duplicate keys, unknown dimensions, bad ranges.
+        Unreadable or oversized file, bad syntax, duplicate keys, unknown dimensions,
+        bad ranges.
     """
     p = Path(path)
     try:
+        if p.stat().st_size > MAX_BYTES:
+            raise SpaceError(f"{path}: file larger than {MAX_BYTES:,} bytes")
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise SpaceError(f"{path}: cannot read: {exc}") from None
+    locate: Locator
     if p.suffix.lower() == ".json":
+        _json_prescan(text, str(path))
         try:
             data = json.loads(text, object_pairs_hook=_no_duplicates)
         except SpaceError as exc:
@@ -599,14 +783,24 @@ def load_space(path: str | Path, table: Table) -> SearchSpace:
         except json.JSONDecodeError as exc:
             raise SpaceError(f"{path}:{exc.lineno}:{exc.colno}: invalid JSON: {exc.msg}") \
                 from None
+        except (ValueError, RecursionError) as exc:  # pragma: no cover - the prescan
+            raise SpaceError(f"{path}: invalid JSON: {exc}") from None
+        locate = _json_locator(text)
     else:
-        from baliza.rules.yamlnode import parse_yaml, to_plain
+        from baliza.rules.yamlnode import node_at, parse_yaml, to_plain
 
         try:
-            data = to_plain(parse_yaml(text, str(path)))
+            root = parse_yaml(text, str(path))
+            data = to_plain(root)
         except RuleError as exc:
-            raise SpaceError(str(exc)) from None
-    return space_from_data(data, table, str(path))
+            loc = f"{exc.loc}" if exc.loc is not None else str(path)
+            raise SpaceError(f"{loc}: {_clip_digits(exc.message)}") from None
+
+        def locate(part: tuple[str | int, ...]) -> tuple[int, int] | None:
+            loc = node_at(root, list(part)).loc
+            return loc.line, loc.col
+
+    return space_from_data(data, table, str(path), locate)
 
 
 def parse_range_option(item: str) -> tuple[str, Any]:
@@ -657,5 +851,5 @@ def _maybe_float(text: str) -> float | str:
 
 
 __all__ = ["FAULT_MENU", "FLOAT_DIMS", "PRESETS", "FaultTemplate", "Interval", "SearchSpace",
-           "SpaceError", "load_space", "parse_range_option", "preset_space",
+           "SpaceError", "fault_template", "load_space", "parse_range_option", "preset_space",
            "space_from_data"]
