@@ -231,6 +231,14 @@ def _report(run: Run, enc: _Encoding, rid: str, loc: Location, state: State, out
     name = obstacle.replace("-", " ")
 
     def vmsg(q: Quantities) -> str:
+        _, info = fl.clear(q)
+        if "error" in info:
+            # confirm() accepts a witness whose ideal arcs are not defined (a steer of the
+            # wrong sign or zero: r = inf, gamma = nan); there is no sweep to measure
+            return (f"at d={q.d:.1f} mm, p={q.p:.1f} mm (admitted by the start guard) "
+                    f"{info['error']} (steer {math.degrees(q.steer1):.2f} deg, "
+                    f"{math.degrees(q.steer2):.2f} deg): nothing shows the body clears the "
+                    f"{name} along arc {arc}")
         lay, path = q.layout(sp), q.path()
         sw = plane.sweep(lay, path, arc, obstacle)
         at = "" if sw.first_deg is None else f" from heading {sw.first_deg:.2f} deg"

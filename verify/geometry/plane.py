@@ -271,6 +271,10 @@ def sweep(lay: Layout, path: Path, arc: int, obstacle: str, samples: int = 181) 
     -------
     Sweep
     """
+    if not (math.isfinite(path.r1) and math.isfinite(path.r2) and math.isfinite(path.gamma)):
+        # a NaN pose makes shapely fail ("Points of LinearRing do not form a closed linestring")
+        raise ValueError(f"sweep: the arcs are not defined (r1 = {path.r1}, r2 = {path.r2}, "
+                         f"gamma = {path.gamma})")
     g = path.gamma
     o = path.centre(arc, lay)
     b0 = body(*path.pose(arc, 0.0, lay), lay)
