@@ -1,16 +1,17 @@
 """Benchmark of the batch kernel (issue #6); every ratio is measured in this one run.
 
-1. Per maneuver: ``--ref`` reference runs (``verify.closedloop.simulate``,
+1. Per maneuver: ``--ref`` reference runs (``baliza.verify.closedloop.world.simulate``,
    trace off) against one batch of ``--lanes`` lanes of the same kind of
-   scenarios (``verify.sweep.simulate_batch``); ratio of the per-maneuver
-   times. Targets: >= 100x.
+   scenarios (``baliza.verify.sweep.batch.simulate_batch``); ratio of the
+   per-maneuver times. Target: >= 100x.
 2. Closed-loop vehicle-steps per second against a bare numpy loop of the same
    size (kinematics ``step_arc_np`` + an exact rectangle-vs-obstacle
    separating-axis test of every lane against its own three obstacles, every
    step, no controller, no sensors). Target: >= 0.5x the bare loop.
 3. The full Fig. 9 grid (d from 0.15 W to 0.40 W in 1 mm steps = 66 values, p
    from p_min to 2 L in 100 steps, noise-free, ``--workers`` processes) wall
-   time. Target: < 10 s.
+   time, as a ratio to the numpy workload of ``calibrate.py`` measured in the same
+   run. Target: <= 50 (about 10 s on a machine whose calibration reads 0.2 s).
 
 CPU and wall times are printed: on a shared machine the wall times of the
 others' jobs leak in, CPU time of this process less so.
@@ -31,7 +32,7 @@ from pathlib import Path
 from typing import TypeVar
 
 import numpy as np
-from calibrate import calibration_line
+from calibrate import calibration, calibration_line
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -101,6 +102,10 @@ def bare_loop(bw: BatchWorld, vehicle: VehicleParams, steps: int, dt: float) -> 
     return n * steps
 
 
+#: the Fig. 9 grid in units of the numpy calibration workload (10 s at 0.2 s)
+GRID_TARGET = 50.0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--table", default="paper")
@@ -113,7 +118,8 @@ def main() -> int:
     table = load(args.table)
     veh = vehicle_of(table)
 
-    print(calibration_line())
+    cal = calibration()
+    print(calibration_line(cal))
     print(f"table {args.table}; numpy {np.__version__}")
     # 1. per maneuver ------------------------------------------------------------
     ref_scs = scenarios(args.table, args.ref, args.seed)
@@ -154,7 +160,8 @@ def main() -> int:
         res, grid_w, grid_c = timed(lambda: sweep(spec, workers=args.workers))
         counts = ", ".join(f"{k} {v}" for k, v in res.counts().items() if v)
         print(f"[3] Fig. 9 grid {n_d} x {n_p} = {n_d * n_p} cells, {args.workers} workers: "
-              f"{grid_w:6.2f} s wall (target < 10 s); {counts}")
+              f"{grid_w:6.2f} s wall = {grid_w / cal['numpy']:.1f} x the numpy calibration "
+              f"(target <= {GRID_TARGET:g}, about 10 s where it reads 0.2 s); {counts}")
     return 0
 
 
