@@ -399,91 +399,103 @@ class _Builder:
         return e
 
     def build(self, node: ast.expr, depth: int = 0) -> Expr:
+        """The typed tree of one ``ast`` node: an allow-list, one method per construct."""
         self.count += 1
         if depth > MAX_DEPTH:
             raise self.fail(f"expression nested too deeply (more than {MAX_DEPTH} levels)", node)
         if self.count > MAX_NODES:
             raise self.fail(f"expression has more than {MAX_NODES} nodes", node)
         d = depth + 1
-        loc = self.loc(node)
         if isinstance(node, ast.Constant):
-            v = node.value
-            if isinstance(v, bool):
-                raise self.fail("write true/false as 'true'/'false'", node)
-            if isinstance(v, int):
-                if abs(v) > 10**30:
-                    raise self.fail("number too large", node)
-                return Num(loc, float(v))
-            if isinstance(v, float):
-                if not math.isfinite(v):
-                    raise self.fail("number is not finite", node)
-                return Num(loc, v)
-            if isinstance(v, complex):
-                raise self.fail("complex numbers are not allowed", node)
-            raise self.fail(f"{type(v).__name__} literals are not allowed in expressions", node)
+            return self.constant(node)
         if isinstance(node, ast.Name):
             return self.name(node)
         if isinstance(node, ast.UnaryOp):
-            if isinstance(node.op, ast.Not):
-                return Unary(loc, "not", self.cond(node.operand, d))
-            if isinstance(node.op, ast.USub):
-                inner = self.num(node.operand, d)
-                if isinstance(inner, Num):
-                    return Num(loc, -inner.value)
-                return Unary(loc, "-", inner)
-            if isinstance(node.op, ast.UAdd):
-                return self.num(node.operand, d)
-            raise self.fail("bitwise operators are not allowed", node)
+            return self.unary(node, d)
         if isinstance(node, ast.BinOp):
-            op = _BINOPS.get(type(node.op))
-            if op is None:
-                raise self.fail(
-                    f"operator '{_op_text(node.op)}' is not allowed (use + - * / **)", node
-                )
-            left = self.num(node.left, d)
-            if op == "**":
-                right = self.num(node.right, d)
-                if not isinstance(right, Num) or not (
-                    right.value == 0.5
-                    or (right.value == int(right.value) and 0 <= right.value <= MAX_EXPONENT)
-                ):
-                    raise ExprError(
-                        f"'**' needs a literal exponent 0..{MAX_EXPONENT} or 0.5 "
-                        "(use sqrt() for roots)",
-                        right.loc,
-                        self.path,
-                    )
-                return Binary(loc, "**", left, right)
-            return Binary(loc, op, left, self.num(node.right, d))  # type: ignore[arg-type]
+            return self.binary(node, d)
         if isinstance(node, ast.BoolOp):
             bop: Literal["and", "or"] = "and" if isinstance(node.op, ast.And) else "or"
-            return BoolOp(loc, bop, tuple(self.cond(v, d) for v in node.values))
+            return BoolOp(self.loc(node), bop, tuple(self.cond(v, d) for v in node.values))
         if isinstance(node, ast.Compare):
-            parts: list[Expr] = []
-            left_e = self.num(node.left, d)
-            for cop, comp in zip(node.ops, node.comparators, strict=True):
-                sym = _CMPOPS.get(type(cop))
-                if sym is None:
-                    raise self.fail("'is' and 'in' are not allowed; use == and comparisons", node)
-                right_e = self.num(comp, d)
-                parts.append(Compare(left_e.loc, sym, left_e, right_e))  # type: ignore[arg-type]
-                left_e = right_e
-            return parts[0] if len(parts) == 1 else BoolOp(loc, "and", tuple(parts))
+            return self.compare(node, d)
         if isinstance(node, ast.Call):
             return self.call(node, d)
         if isinstance(node, ast.IfExp):
-            test = self.cond(node.test, d)
-            body = self.build(node.body, d)
-            orelse = self.build(node.orelse, d)
-            if body.type != orelse.type:
-                raise ExprError(
-                    "both branches of 'if ... else' must have the same type", orelse.loc, self.path
-                )
-            return Cond(loc, test, body, orelse)
+            return self.if_else(node, d)
         hint = _FORBIDDEN_HINTS.get(type(node))
         if hint is None:
             hint = f"'{type(node).__name__}' is not allowed in expressions"
         raise self.fail(hint, node)
+
+    def constant(self, node: ast.Constant) -> Expr:
+        v, loc = node.value, self.loc(node)
+        if isinstance(v, bool):
+            raise self.fail("write true/false as 'true'/'false'", node)
+        if isinstance(v, int):
+            if abs(v) > 10**30:
+                raise self.fail("number too large", node)
+            return Num(loc, float(v))
+        if isinstance(v, float):
+            if not math.isfinite(v):
+                raise self.fail("number is not finite", node)
+            return Num(loc, v)
+        if isinstance(v, complex):
+            raise self.fail("complex numbers are not allowed", node)
+        raise self.fail(f"{type(v).__name__} literals are not allowed in expressions", node)
+
+    def unary(self, node: ast.UnaryOp, d: int) -> Expr:
+        loc = self.loc(node)
+        if isinstance(node.op, ast.Not):
+            return Unary(loc, "not", self.cond(node.operand, d))
+        if isinstance(node.op, ast.USub):
+            inner = self.num(node.operand, d)
+            if isinstance(inner, Num):
+                return Num(loc, -inner.value)
+            return Unary(loc, "-", inner)
+        if isinstance(node.op, ast.UAdd):
+            return self.num(node.operand, d)
+        raise self.fail("bitwise operators are not allowed", node)
+
+    def binary(self, node: ast.BinOp, d: int) -> Expr:
+        loc = self.loc(node)
+        op = _BINOPS.get(type(node.op))
+        if op is None:
+            raise self.fail(f"operator '{_op_text(node.op)}' is not allowed (use + - * / **)",
+                            node)
+        left = self.num(node.left, d)
+        if op == "**":
+            right = self.num(node.right, d)
+            if not isinstance(right, Num) or not (
+                right.value == 0.5
+                or (right.value == int(right.value) and 0 <= right.value <= MAX_EXPONENT)
+            ):
+                raise ExprError(f"'**' needs a literal exponent 0..{MAX_EXPONENT} or 0.5 "
+                                "(use sqrt() for roots)", right.loc, self.path)
+            return Binary(loc, "**", left, right)
+        return Binary(loc, op, left, self.num(node.right, d))  # type: ignore[arg-type]
+
+    def compare(self, node: ast.Compare, d: int) -> Expr:
+        """``a < b <= c`` as ``a < b and b <= c`` (each operand parsed once)."""
+        parts: list[Expr] = []
+        left_e = self.num(node.left, d)
+        for cop, comp in zip(node.ops, node.comparators, strict=True):
+            sym = _CMPOPS.get(type(cop))
+            if sym is None:
+                raise self.fail("'is' and 'in' are not allowed; use == and comparisons", node)
+            right_e = self.num(comp, d)
+            parts.append(Compare(left_e.loc, sym, left_e, right_e))  # type: ignore[arg-type]
+            left_e = right_e
+        return parts[0] if len(parts) == 1 else BoolOp(self.loc(node), "and", tuple(parts))
+
+    def if_else(self, node: ast.IfExp, d: int) -> Expr:
+        test = self.cond(node.test, d)
+        body = self.build(node.body, d)
+        orelse = self.build(node.orelse, d)
+        if body.type != orelse.type:
+            raise ExprError("both branches of 'if ... else' must have the same type",
+                            orelse.loc, self.path)
+        return Cond(self.loc(node), test, body, orelse)
 
     def name(self, node: ast.Name) -> Expr:
         ident = node.id

@@ -168,8 +168,27 @@ def collect_errors(source: str | os.PathLike[str]) -> list[RuleError]:
 
 def validate_table(table: Table, root: Node | None = None) -> list[RuleError]:
     """Stage 4: consistency of a built table (all problems, each at its line)."""
-    errors: list[RuleError] = []
+    errors = _state_errors(table, root)
+    errors += _duplicate_ids(table.transitions, "transition",
+                             lambda t: f"transitions[{t.index}]({t.id})")
+    errors += _duplicate_ids(table.invariants, "invariant", lambda i: f"invariants({i.id})")
+    errors += _duplicate_ids(table.acceptance, "acceptance", lambda c: f"acceptance({c.id})")
+    errors += _transition_errors(table, root)
     names = [s.name for s in table.states]
+    for inv in table.invariants:
+        for sname in inv.states or ():
+            if sname not in names:
+                errors.append(SemanticError(
+                    f"unknown state '{sname}'{did_you_mean(sname, names)}", inv.loc,
+                    f"invariants({inv.id}).in"))
+    errors += _vehicle_errors(table)
+    errors += _maneuver_errors(table)
+    return errors
+
+
+def _state_errors(table: Table, root: Node | None) -> list[RuleError]:
+    """Exactly one initial state, at least one final one, none both."""
+    errors: list[RuleError] = []
     initial = [s for s in table.states if s.initial]
     states_loc = table.loc
     if isinstance(root, MapNode):
@@ -193,11 +212,13 @@ def validate_table(table: Table, root: Node | None = None) -> list[RuleError]:
         errors.append(SemanticError(
             "no final state: mark the state that ends the maneuver with 'final: true'",
             states_loc, "states"))
+    return errors
 
-    errors += _duplicate_ids(table.transitions, "transition",
-                             lambda t: f"transitions[{t.index}]({t.id})")
-    errors += _duplicate_ids(table.invariants, "invariant", lambda i: f"invariants({i.id})")
-    errors += _duplicate_ids(table.acceptance, "acceptance", lambda c: f"acceptance({c.id})")
+
+def _transition_errors(table: Table, root: Node | None) -> list[RuleError]:
+    """Known end states, no way out of a final state, each register set once."""
+    errors: list[RuleError] = []
+    names = [s.name for s in table.states]
     final_names = {s.name for s in table.states if s.final}
     for t in table.transitions:
         path = f"transitions[{t.index}]({t.id})"
@@ -219,13 +240,14 @@ def validate_table(table: Table, root: Node | None = None) -> list[RuleError]:
                     f"register '{a.register}' assigned twice in one transition",
                     a.loc, f"{path}.set.{a.register}"))
             assigned[a.register] = a.loc
-    for inv in table.invariants:
-        for sname in inv.states or ():
-            if sname not in names:
-                errors.append(SemanticError(
-                    f"unknown state '{sname}'{did_you_mean(sname, names)}", inv.loc,
-                    f"invariants({inv.id}).in"))
-    errors += _vehicle_errors(table)
+    return errors
+
+
+def _maneuver_errors(table: Table) -> list[RuleError]:
+    """The roles of the ``maneuver`` section name a transition, two distinct arc
+    states and registers that exist."""
+    errors: list[RuleError] = []
+    names = [s.name for s in table.states]
     m = table.maneuver
     if m is not None:
         if len(m.arcs) == 2 and m.arcs[0] == m.arcs[1]:

@@ -280,108 +280,108 @@ def _check_directives(text: str, file: str) -> None:
 
 
 def _build(events: Any, file: str, text: str = "") -> Node:
-    stack: list[Node] = []
-    pending_key: list[ScalarNode | None] = []
-    seen_keys: list[dict[Any, ScalarNode]] = []
-    root: Node | None = None
-    documents = 0
-    count = 0
-
-    def attach(node: Node) -> None:
-        nonlocal root
-        if not stack:
-            root = node
-            return
-        parent = stack[-1]
-        if isinstance(parent, SeqNode):
-            parent.items.append(node)
-            return
-        assert isinstance(parent, MapNode)
-        key = pending_key[-1]
-        if key is None:
-            if not isinstance(node, ScalarNode):
-                raise YamlError("mapping keys must be plain names, not collections", node.loc)
-            if not isinstance(node.value, str):
-                raise YamlError(
-                    f"mapping key {node.raw!r} is not a name; quote it if you mean the text",
-                    node.loc,
-                )
-            first = seen_keys[-1].get(node.value)
-            if first is not None:
-                raise YamlError(
-                    f"duplicate key '{node.value}' (first defined at line {first.loc.line})",
-                    node.loc,
-                )
-            seen_keys[-1][node.value] = node
-            pending_key[-1] = node
-        else:
-            parent.items.append((key, node))
-            pending_key[-1] = None
-
+    """The node tree of a YAML event stream, refusing what rule files may not use."""
+    builder = _TreeBuilder(file, text)
     for event in events:
+        builder.feed(event)
+    return builder.result()
+
+
+class _TreeBuilder:
+    """Stage 1 state: the open collections, their pending keys and the keys seen."""
+
+    def __init__(self, file: str, text: str) -> None:
+        self.file, self.text = file, text
+        self.stack: list[Node] = []
+        self.pending_key: list[ScalarNode | None] = []
+        self.seen_keys: list[dict[Any, ScalarNode]] = []
+        self.root: Node | None = None
+        self.documents = 0
+        self.count = 0
+
+    def feed(self, event: Any) -> None:
         if isinstance(event, ev.DocumentStartEvent):
-            documents += 1
-            if documents > 1:
-                raise YamlError(
-                    "more than one YAML document; a rule file holds one table",
-                    _loc(file, event.start_mark),
-                )
-            continue
-        if isinstance(event, ev.AliasEvent):
+            self.documents += 1
+            if self.documents > 1:
+                raise YamlError("more than one YAML document; a rule file holds one table",
+                                _loc(self.file, event.start_mark))
+        elif isinstance(event, ev.AliasEvent):
             raise YamlError(
                 f"alias '*{event.anchor}' is not allowed: rule files may not use anchors or "
                 "aliases (they can blow a small file up into a huge one)",
-                _loc(file, event.start_mark),
-            )
-        if isinstance(event, (ev.ScalarEvent, ev.SequenceStartEvent, ev.MappingStartEvent)):
-            loc = _loc(file, event.start_mark)
-            count += 1
-            if count > MAX_NODES:
-                raise YamlError(f"document has more than {MAX_NODES} nodes", loc)
-            if event.anchor is not None:
-                raise YamlError(
-                    f"anchor '&{event.anchor}' is not allowed: rule files may not use anchors "
-                    "or aliases",
-                    loc,
-                )
-            tag = event.tag
-            if tag is not None and not (isinstance(event, ev.ScalarEvent) and tag == "!"):
-                shown = tag.replace("tag:yaml.org,2002:", "!!")
-                raise YamlError(
-                    f"tag '{shown}' is not allowed: rule files use plain YAML values only",
-                    loc,
-                )
-            if isinstance(event, ev.ScalarEvent):
-                style = event.style
-                raw = str(event.value)
-                is_key = bool(stack) and isinstance(stack[-1], MapNode) and pending_key[-1] is None
-                value: Scalar = (resolve_plain(raw, loc, key=is_key)
-                                 if style is None and tag is None else raw)
-                src = text[event.start_mark.index:event.end_mark.index] if text else ""
-                attach(ScalarNode(loc, value, raw, style, src))
-            else:
-                if len(stack) >= MAX_DEPTH:
-                    raise YamlError(f"YAML nested deeper than {MAX_DEPTH} levels", loc)
-                node: Node = (SeqNode(loc) if isinstance(event, ev.SequenceStartEvent)
-                              else MapNode(loc))
-                attach(node)
-                stack.append(node)
-                if isinstance(node, MapNode):
-                    pending_key.append(None)
-                    seen_keys.append({})
-            continue
-        if isinstance(event, (ev.SequenceEndEvent, ev.MappingEndEvent)):
-            done = stack.pop()
+                _loc(self.file, event.start_mark))
+        elif isinstance(event, (ev.ScalarEvent, ev.SequenceStartEvent, ev.MappingStartEvent)):
+            self._node(event)
+        elif isinstance(event, (ev.SequenceEndEvent, ev.MappingEndEvent)):
+            done = self.stack.pop()
             if isinstance(done, MapNode):
-                pending_key.pop()
-                seen_keys.pop()
-    if root is None:
-        raise YamlError(
-            "empty rule file: expected a mapping with 'table', 'vehicle', 'states', "
-            "'transitions', ...",
-            Loc(file, 1, 1),
-        )
-    return root
+                self.pending_key.pop()
+                self.seen_keys.pop()
+
+    def _node(self, event: Any) -> None:
+        loc = _loc(self.file, event.start_mark)
+        self.count += 1
+        if self.count > MAX_NODES:
+            raise YamlError(f"document has more than {MAX_NODES} nodes", loc)
+        if event.anchor is not None:
+            raise YamlError(f"anchor '&{event.anchor}' is not allowed: rule files may not use "
+                            "anchors or aliases", loc)
+        tag = event.tag
+        if tag is not None and not (isinstance(event, ev.ScalarEvent) and tag == "!"):
+            shown = tag.replace("tag:yaml.org,2002:", "!!")
+            raise YamlError(f"tag '{shown}' is not allowed: rule files use plain YAML values "
+                            "only", loc)
+        if isinstance(event, ev.ScalarEvent):
+            raw = str(event.value)
+            is_key = (bool(self.stack) and isinstance(self.stack[-1], MapNode)
+                      and self.pending_key[-1] is None)
+            value: Scalar = (resolve_plain(raw, loc, key=is_key)
+                             if event.style is None and tag is None else raw)
+            text = self.text
+            src = text[event.start_mark.index:event.end_mark.index] if text else ""
+            self._attach(ScalarNode(loc, value, raw, event.style, src))
+            return
+        if len(self.stack) >= MAX_DEPTH:
+            raise YamlError(f"YAML nested deeper than {MAX_DEPTH} levels", loc)
+        node: Node = SeqNode(loc) if isinstance(event, ev.SequenceStartEvent) else MapNode(loc)
+        self._attach(node)
+        self.stack.append(node)
+        if isinstance(node, MapNode):
+            self.pending_key.append(None)
+            self.seen_keys.append({})
+
+    def _attach(self, node: Node) -> None:
+        if not self.stack:
+            self.root = node
+            return
+        parent = self.stack[-1]
+        if isinstance(parent, SeqNode):
+            parent.items.append(node)
+            return
+        key = self.pending_key[-1]
+        if key is not None:
+            if isinstance(parent, MapNode):
+                parent.items.append((key, node))
+            self.pending_key[-1] = None
+            return
+        if not isinstance(node, ScalarNode):
+            raise YamlError("mapping keys must be plain names, not collections", node.loc)
+        if not isinstance(node.value, str):
+            raise YamlError(f"mapping key {node.raw!r} is not a name; quote it if you mean the "
+                            "text", node.loc)
+        first = self.seen_keys[-1].get(node.value)
+        if first is not None:
+            raise YamlError(f"duplicate key '{node.value}' (first defined at line "
+                            f"{first.loc.line})", node.loc)
+        self.seen_keys[-1][node.value] = node
+        self.pending_key[-1] = node
+
+    def result(self) -> Node:
+        if self.root is None:
+            raise YamlError(
+                "empty rule file: expected a mapping with 'table', 'vehicle', 'states', "
+                "'transitions', ...", Loc(self.file, 1, 1))
+        return self.root
 
 
 def to_plain(node: Node) -> Any:

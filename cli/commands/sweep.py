@@ -78,20 +78,31 @@ def parse_range(text: str, what: str) -> tuple[float, float, int]:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    import os
-
-    from baliza.commands import _options as opt
     from baliza.main import UsageError
     from baliza.rules import load
-    from baliza.verify.closedloop.world import parse_world_options
-    from baliza.verify.sweep.grid import (
-        ResumeMismatch,
-        SweepSpec,
-        default_ranges,
-        linspace,
-        sweep,
-    )
-    from baliza.verify.sweep.plot import plot_map
+    from baliza.verify.sweep.grid import ResumeMismatch, sweep
+
+    d_range, p_range = _check_options(args)
+    table = load(args.rules)
+    spec, workers = _spec(args, table, d_range, p_range)
+    executor = _executor(args, workers)
+    show = sys.stderr.isatty() and not args.quiet
+    try:
+        result = sweep(spec, out=args.out, resume=args.resume, workers=workers,
+                       chunk=args.chunk, executor=executor, progress=show)
+    except ResumeMismatch as exc:
+        raise UsageError(f"--resume: {exc}") from None
+    _report(args, result, table)
+    return EXIT_OK
+
+
+Range = tuple[float, float, int]
+
+
+def _check_options(args: argparse.Namespace) -> tuple[Range | None, Range | None]:
+    """Every option that needs no table, before the table is loaded."""
+    from baliza.commands import _options as opt
+    from baliza.main import UsageError
 
     d_range = parse_range(args.d, "d") if args.d else None
     p_range = parse_range(args.p, "p") if args.p else None
@@ -104,49 +115,64 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise UsageError(f"--out: {args.out} must end in .csv")
     opt.output_file("out", args.out)
     opt.plot_file("plot", args.plot)
-    table = load(args.rules)
-    (d_lo, d_hi, n_d), (p_lo, p_hi, n_p) = default_ranges(table)
-    if d_range:
-        d_lo, d_hi, n_d = d_range
-    if p_range:
-        p_lo, p_hi, n_p = p_range
-    runs = n_d * n_p * args.seeds
-    if runs > opt.MAX_RUNS:
-        raise UsageError(f"{n_d:,} x {n_p:,} cells x {args.seeds:,} seeds = {runs:,} runs; at "
-                         f"most {opt.MAX_RUNS:,} per sweep (split the grid)")
     if args.resume and not args.out:
         raise UsageError("--resume needs --out FILE.csv")
     if args.scheduler and args.backend != "dask":
         raise UsageError("--scheduler needs --backend dask")
+    return d_range, p_range
+
+
+def _spec(args: argparse.Namespace, table: Any, d_range: Range | None,
+          p_range: Range | None) -> tuple[Any, int]:
+    """The sweep of the command line (the table's section-5 ranges where none is given)
+    and the worker count; the number of runs is bounded."""
+    import os
+
+    from baliza.commands import _options as opt
+    from baliza.main import UsageError
+    from baliza.verify.closedloop.world import parse_world_options
+    from baliza.verify.sweep.grid import SweepSpec, default_ranges, linspace
+
+    d_default, p_default = default_ranges(table)
+    d_lo, d_hi, n_d = d_range or d_default
+    p_lo, p_hi, n_p = p_range or p_default
+    runs = n_d * n_p * args.seeds
+    if runs > opt.MAX_RUNS:
+        raise UsageError(f"{n_d:,} x {n_p:,} cells x {args.seeds:,} seeds = {runs:,} runs; at "
+                         f"most {opt.MAX_RUNS:,} per sweep (split the grid)")
     try:
         world = parse_world_options(args.world)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    if workers < 1:
-        raise UsageError("--workers must be >= 1")
     spec = SweepSpec(args.rules, linspace(d_lo, d_hi, n_d), linspace(p_lo, p_hi, n_p),
                      seeds=args.seeds, noise=args.noise, world=tuple(sorted(world.items())),
                      dt=args.dt, t_max=args.t_max)
-    executor = None
-    if args.backend == "dask":
-        from baliza.verify.sweep.executors import (
-            DaskUnavailable,
-            SchedulerUnreachable,
-            dask_executor,
-        )
+    return spec, workers
 
-        try:
-            executor = dask_executor(args.scheduler, workers=workers,
-                                     connect_timeout=args.connect_timeout)
-        except (DaskUnavailable, SchedulerUnreachable) as exc:
-            raise UsageError(str(exc)) from None
-    show = sys.stderr.isatty() and not args.quiet
+
+def _executor(args: argparse.Namespace, workers: int) -> Any:
+    """``None`` (local processes) or the Dask executor, its scheduler reached now."""
+    from baliza.main import UsageError
+
+    if args.backend != "dask":
+        return None
+    from baliza.verify.sweep.executors import (
+        DaskUnavailable,
+        SchedulerUnreachable,
+        dask_executor,
+    )
+
     try:
-        result = sweep(spec, out=args.out, resume=args.resume, workers=workers,
-                       chunk=args.chunk, executor=executor, progress=show)
-    except ResumeMismatch as exc:
-        raise UsageError(f"--resume: {exc}") from None
+        return dask_executor(args.scheduler, workers=workers,
+                             connect_timeout=args.connect_timeout)
+    except (DaskUnavailable, SchedulerUnreachable) as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _report(args: argparse.Namespace, result: Any, table: Any) -> None:
+    from baliza.verify.sweep.plot import plot_map
+
     if args.resume:
         print(f"resumed {result.resumed} cells from {args.out}"
               + (f"; dropped {result.dropped} rows (a torn last line, rows that do not parse, "
@@ -162,7 +188,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"map: {args.plot}")
     if args.out:
         print(f"csv: {args.out}")
-    return EXIT_OK
 
 
 def summary(result: Any, table: Any) -> str:
