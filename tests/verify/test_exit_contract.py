@@ -64,3 +64,13 @@ def test_notes_have_their_own_mark_and_hidden_results_are_announced() -> None:
     assert "(2 more proved, not shown; -v shows every result)" in text
     verbose = to_text(Report("t", "t.yaml", results), verbose=True)
     assert "not shown" not in verbose and "structure.unreachable.A" in verbose
+
+
+def test_witness_values_keep_the_digits_a_guard_needs() -> None:
+    from baliza.verify.report.text import trace_table
+
+    rows = [{"step": 0, "state": "A", "inputs": {"SF1": 299.0000000001, "SR1": 150.5},
+             "registers": {"p": 1.0 / 3.0}, "outputs": {}}]
+    text = "\n".join(trace_table(rows))
+    assert "SF1=299.0000000001" in text and "SR1=150.5" in text
+    assert f"p={1.0 / 3.0!r}" in text

@@ -32,10 +32,17 @@ def _mark(r: Result, ascii_only: bool) -> tuple[str, str]:
 
 
 def _fmt(v: Any) -> str:
+    """A witness value: short when that is exact, else every digit it needs.
+
+    A value is printed with 6 significant digits only when those read back as the
+    same float; otherwise in full (the shortest repr that round-trips), so that
+    ``SF1 = 299.0000000001`` never shows as ``299`` beside a guard ``SF1 > 299``.
+    """
     if isinstance(v, float):
         if math.isnan(v):
             return "—"
-        return f"{v:.6g}"
+        short = f"{v:.6g}"
+        return short if float(short) == v else repr(v)
     return str(v)
 
 
