@@ -286,57 +286,14 @@ def load_commands(path: str | Path, text: str | None = None, *,
     def fail(msg: str, line: int, col: int | None = None) -> None:
         errors.append(ScenarioError(msg, file=name, line=line, col=col))
 
-    lines: list[tuple[int, list[tuple[str, int]]]] = []
-    for n, raw in enumerate(content.splitlines(), start=1):
-        cells, problem = _cells(raw)
-        if problem is not None:
-            fail(problem, n)
-            continue
-        if not _is_blank(cells):
-            lines.append((n, cells))
+    lines = _lines(content, fail)
     if not lines and not errors:
         raise ScenarioError("empty command file (no rows)", file=name)
     columns: list[tuple[str | None, str]] = [("t", "s"), ("speed", "mm/s"), ("steer", "rad")]
     if lines and not _looks_numeric(lines[0][1]):
         header_line, header = lines.pop(0)
         columns = _header(header, header_line, fail)
-    rows: list[CommandRow] = []
-    last_t: float | None = None
-    for row_no, (n, cells) in enumerate(lines, start=1):
-        where = f"row {row_no}: "
-        if len(cells) != len(columns):
-            fail(f"{where}expected {len(columns)} columns, got {len(cells)}", n)
-            continue
-        got: dict[str, float] = {}
-        col_of: dict[str, int] = {}
-        for (role, unit), (cell, col) in zip(columns, cells, strict=True):
-            if role is None:
-                continue
-            col_of[role] = col
-            value, why = _value(cell, role, unit)
-            if value is None:
-                fail(where + why, n, col)
-            else:
-                got[role] = value
-        t = got.get("t")
-        if t is not None:
-            if t < 0:
-                fail(f"{where}time {t:g} s is negative", n, col_of["t"])
-            elif last_t is not None and t <= last_t:
-                fail(f"{where}time {t:g} s does not increase (the row before holds from "
-                     f"{last_t:g} s)", n, col_of["t"])
-            last_t = t if last_t is None else max(last_t, t)
-        if vehicle is not None:
-            sp, st = got.get("speed"), got.get("steer")
-            if sp is not None and abs(sp) > vehicle.v_max:
-                fail(f"{where}speed {sp:g} mm/s is beyond the vehicle's v_max = "
-                     f"{vehicle.v_max:g} mm/s", n, col_of["speed"])
-            if st is not None and abs(st) > vehicle.theta_max:
-                fail(f"{where}steer {st:.6g} rad ({math.degrees(st):.4g} deg) is beyond the "
-                     f"vehicle's theta_max = {vehicle.theta_max:.6g} rad "
-                     f"({math.degrees(vehicle.theta_max):.4g} deg)", n, col_of["steer"])
-        if len(got) == 3:
-            rows.append(CommandRow(got["t"], got["speed"], got["steer"]))
+    rows = _rows(lines, columns, vehicle, fail)
     if not lines and not errors:
         raise ScenarioError("no command rows (only a header)", file=name)
     if errors:
@@ -344,8 +301,91 @@ def load_commands(path: str | Path, text: str | None = None, *,
     return rows
 
 
+_Fail = Callable[[str, int, int | None], None]
+
+
+def _lines(content: str, fail: _Fail) -> list[tuple[int, list[tuple[str, int]]]]:
+    """The non-blank lines of ``content`` as ``(line number, cells)``; bad lines to ``fail``."""
+    lines: list[tuple[int, list[tuple[str, int]]]] = []
+    for n, raw in enumerate(content.splitlines(), start=1):
+        cells, problem = _cells(raw)
+        if problem is not None:
+            fail(problem, n, None)
+            continue
+        if not _is_blank(cells):
+            lines.append((n, cells))
+    return lines
+
+
+def _rows(lines: list[tuple[int, list[tuple[str, int]]]],
+          columns: list[tuple[str | None, str]], vehicle: VehicleParams | None,
+          fail: _Fail) -> list[CommandRow]:
+    """The command rows of the data ``lines`` (read as ``columns``); bad cells to ``fail``.
+
+    A row with a bad cell is reported and left out; the rows after it are still
+    checked (times against the largest time before them).
+    """
+    rows: list[CommandRow] = []
+    last_t: float | None = None
+    for row_no, (n, cells) in enumerate(lines, start=1):
+        where = f"row {row_no}: "
+        if len(cells) != len(columns):
+            fail(f"{where}expected {len(columns)} columns, got {len(cells)}", n, None)
+            continue
+        got, col_of = _row_values(cells, columns, where, n, fail)
+        t = got.get("t")
+        if t is not None:
+            _check_time(t, last_t, where, n, col_of["t"], fail)
+            last_t = t if last_t is None else max(last_t, t)
+        if vehicle is not None:
+            _check_limits(got, col_of, vehicle, where, n, fail)
+        if len(got) == 3:
+            rows.append(CommandRow(got["t"], got["speed"], got["steer"]))
+    return rows
+
+
+def _row_values(cells: list[tuple[str, int]], columns: list[tuple[str | None, str]],
+                where: str, n: int, fail: _Fail) -> tuple[dict[str, float], dict[str, int]]:
+    """The values of one row by role (the good cells) and the column of each role."""
+    got: dict[str, float] = {}
+    col_of: dict[str, int] = {}
+    for (role, unit), (cell, col) in zip(columns, cells, strict=True):
+        if role is None:
+            continue
+        col_of[role] = col
+        value, why = _value(cell, role, unit)
+        if value is None:
+            fail(where + why, n, col)
+        else:
+            got[role] = value
+    return got, col_of
+
+
+def _check_time(t: float, last_t: float | None, where: str, n: int, col: int,
+                fail: _Fail) -> None:
+    """Report a negative time or one not after ``last_t`` (the largest time before)."""
+    if t < 0:
+        fail(f"{where}time {t:g} s is negative", n, col)
+    elif last_t is not None and t <= last_t:
+        fail(f"{where}time {t:g} s does not increase (the row before holds from "
+             f"{last_t:g} s)", n, col)
+
+
+def _check_limits(got: Mapping[str, float], col_of: Mapping[str, int],
+                  vehicle: VehicleParams, where: str, n: int, fail: _Fail) -> None:
+    """Report a speed or steering beyond ``vehicle``'s limits."""
+    sp, st = got.get("speed"), got.get("steer")
+    if sp is not None and abs(sp) > vehicle.v_max:
+        fail(f"{where}speed {sp:g} mm/s is beyond the vehicle's v_max = "
+             f"{vehicle.v_max:g} mm/s", n, col_of["speed"])
+    if st is not None and abs(st) > vehicle.theta_max:
+        fail(f"{where}steer {st:.6g} rad ({math.degrees(st):.4g} deg) is beyond the "
+             f"vehicle's theta_max = {vehicle.theta_max:.6g} rad "
+             f"({math.degrees(vehicle.theta_max):.4g} deg)", n, col_of["steer"])
+
+
 def _header(cells: list[tuple[str, int]], line: int,
-            fail: Callable[[str, int, int | None], None]) -> list[tuple[str | None, str]]:
+            fail: _Fail) -> list[tuple[str | None, str]]:
     """The columns named by a header row: ``(role, default unit)`` per cell.
 
     An unknown or repeated name is reported and its column has role ``None``
