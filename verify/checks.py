@@ -132,6 +132,7 @@ def check_results(table: Table, options: Options | None = None) -> list[Result]:
     invariants, guards, vacuity, partial operations, output ranges) in a z3 context
     of its own, so that the verdicts do not depend on what ran before in the process."""
     from baliza.verify.solver.guards import guard_results, vacuity_results
+    from baliza.verify.solver.liveness import deadlock_results
     from baliza.verify.solver.outputs import output_range_results
     from baliza.verify.solver.partial import partial_results
     from baliza.verify.solver.structural import structural_results
@@ -145,6 +146,8 @@ def check_results(table: Table, options: Options | None = None) -> list[Result]:
     results += vacuity_results(table, an)
     results += partial_results(table, an)
     results += output_range_results(table, an)
+    # last: its queries must not change the term numbering the checks above saw
+    results += deadlock_results(table, an, {r.id: r for r in results})
     return results
 
 

@@ -16,6 +16,7 @@ KIND_TITLES = {
     "output": "Declared output ranges on reachable ticks",
     "geometry": "Geometry (Eq. 1, Eq. 5)",
     "closed-loop": "Closed-loop search (a search, not a proof)",
+    "liveness": "Liveness (states that can wait forever)",
 }
 
 

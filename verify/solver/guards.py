@@ -203,7 +203,7 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
                               "the machine stays (implicit stay)", witness=pt, severity="info",
                               seconds=tag()))
         else:
-            rows = _stay_trace(table, an, state)
+            rows = stay_trace(table, an, state)
             if rows is not None:
                 res.append(Result(rid, "guard.gap", Verdict.VIOLATED, loc,
                                   f"{state} is declared complete, but on this replayed trace "
@@ -248,7 +248,9 @@ def _fires(table: Table, an: Analysis, t: Transition, loc: Location,
                   f"but {why}", severity="warning", seconds=tag())
 
 
-def _stay_trace(table: Table, an: Analysis, state: str) -> list[dict[str, Any]] | None:
+def stay_trace(table: Table, an: Analysis, state: str) -> list[dict[str, Any]] | None:
+    """A replayed engine trace that ends in ``state`` with every reading present and no
+    transition fired, within the BMC depth; ``None`` when there is none."""
     sid = an.enc.sid[state]
 
     def target(k: int, u: Unrolling) -> z3.BoolRef:
