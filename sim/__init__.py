@@ -1,7 +1,8 @@
 """baliza simulator: bicycle model, sensors, obstacles, collisions, closed loop, plots.
 
 ``sim`` knows no rule table: it drives any :class:`Controller` (see
-:mod:`sim.protocol`). Units everywhere: mm, s, rad.
+:mod:`sim.protocol`) and imports nothing else of baliza (``tests/test_layering.py``).
+Units everywhere: mm, s, rad; frames and mounting in ``docs/conventions.md``.
 
 Main API (re-exported here; the names are stable):
 
