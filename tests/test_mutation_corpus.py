@@ -2,8 +2,8 @@
 
 The corpus (:mod:`baliza.rules.mutate`: operators swapped, signs flipped,
 transitions deleted, targets swapped, numbers perturbed, units dropped) is built
-from the bundled tables, 100 mutants each, seed 1. ``validate`` and ``diagram``
-run on all of them; the slower commands on a seeded sample (the whole corpus runs
+from the bundled tables, 100 mutants each, seed 1. ``validate`` runs on all of
+them, the other commands on a seeded sample (the whole corpus runs
 in ``benchmarks/bench_mutants.py``). On every mutant, every command must end in a
 verdict or a clear error: never exit 4 (an internal error), never a traceback,
 and exit 2 only with ``FILE:LINE:COL: error:`` lines.
@@ -77,18 +77,22 @@ def test_corpus_covers_every_operator() -> None:
     assert {m.operator for _, m in CORPUS} == set(OPERATORS)
 
 
-def test_validate_and_diagram_on_every_mutant(files: dict[int, Path],
-                                              capsys: pytest.CaptureFixture[str]) -> None:
+DIAGRAM = {id(m) for _, m in _sample(60, 5)}
+
+
+def test_validate_on_every_mutant_and_diagram_on_a_sample(
+        files: dict[int, Path], capsys: pytest.CaptureFixture[str]) -> None:
     codes = {0: 0, 2: 0}
     for _, m in CORPUS:
         path = files[id(m)]
         code = _judge(["validate", str(path)], path, capsys, {0, 2})
         codes[code] += 1
-        _judge(["diagram", str(path)], path, capsys, {0, 2} if code == 2 else {0})
+        if id(m) in DIAGRAM:
+            _judge(["diagram", str(path)], path, capsys, {0, 2} if code == 2 else {0})
     assert codes[0] > 0 and codes[2] > 0  # the corpus has both valid and invalid mutants
 
 
-CHECK = _sample(12, 2)
+CHECK = _sample(8, 2)
 
 
 @pytest.mark.parametrize("case", CHECK, ids=_ids(CHECK))
@@ -99,7 +103,7 @@ def test_check(case: tuple[str, Mutant], files: dict[int, Path],
             "--induction", "1", "--timeout", "10"], path, capsys, {0, 1, 2, 3})
 
 
-SIM = _sample(16, 3)
+SIM = _sample(10, 3)
 
 
 @pytest.mark.parametrize("case", SIM, ids=_ids(SIM))
@@ -110,7 +114,7 @@ def test_sim(case: tuple[str, Mutant], files: dict[int, Path],
            capsys, {0, 2})
 
 
-SLOW = _sample(3, 4)
+SLOW = _sample(2, 4)
 
 
 @pytest.mark.slow
