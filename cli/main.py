@@ -30,9 +30,6 @@ EXIT_INVALID = 2
 EXIT_UNKNOWN = 3
 EXIT_INTERNAL = 4
 
-#: set to 1 to print the Python traceback of an internal error
-TRACEBACK_ENV = "BALIZA_TRACEBACK"
-
 #: modules that contribute sub-commands, in help order
 COMMAND_MODULES: tuple[str, ...] = tuple(f"baliza.commands.{name}" for name in (
     "validate", "schema", "tables", "diagram",
@@ -116,8 +113,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def internal_error(command: str | None, exc: BaseException, debug: bool = False) -> int:
-    """Report a failure of baliza itself on one line (the traceback with ``--debug``
-    or ``BALIZA_TRACEBACK=1``) and return :data:`EXIT_INTERNAL`.
+    """Report a failure of baliza itself on one line (the traceback with ``--debug``)
+    and return :data:`EXIT_INTERNAL`.
 
     CI reads exit 1 as "the table is wrong": a crash must never look like that.
     """
@@ -132,7 +129,7 @@ def internal_error(command: str | None, exc: BaseException, debug: bool = False)
     print(f"baliza {command or ''}: internal error: {type(exc).__name__}: {exc}{where} "
           "(a bug in baliza, not a verdict on the table; run with --debug for the traceback)",
           file=sys.stderr)
-    if debug or os.environ.get(TRACEBACK_ENV):
+    if debug:
         traceback.print_exception(exc, file=sys.stderr)
     return EXIT_INTERNAL
 

@@ -56,8 +56,6 @@ class Mutant:
     text: str
 
 
-_EXPR_KEY = re.compile(r"^(\s*-?\s*(?:when|always|require|speed|steer|[A-Za-z_][A-Za-z0-9_]*)"
-                       r":\s+)(.+?)(\s+#.*)?$")
 _CMP = {"<=": ">=", ">=": "<=", "<": ">", ">": "<"}
 _CMP_RE = re.compile(r"<=|>=|<|>")
 _ARITH = {"+": "-", "-": "+", "*": "/", "/": "*"}

@@ -152,7 +152,6 @@ def test_internal_error_exits_4_never_1(monkeypatch: pytest.MonkeyPatch,
         raise ZeroDivisionError("float division by zero")
 
     monkeypatch.setattr(tables, "cmd_tables", boom)
-    monkeypatch.delenv("BALIZA_TRACEBACK", raising=False)
     assert main(["tables"]) == 4
     err = capsys.readouterr().err
     assert "baliza tables: internal error: ZeroDivisionError: float division by zero" in err

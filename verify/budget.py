@@ -10,6 +10,8 @@
     measures it); the default leaves a margin of more than 10x.
 ``DEFAULT_GEOMETRY_RLIMIT``
     The same for one geometry (Eq. 1 / Eq. 5) query.
+``SEARCH_BUDGET``
+    Simulations of ``baliza verify``'s closed-loop search.
 ``DEFAULT_BACKSTOP``
     Wall-clock backstop of one query [s]: only there so that a query that burns
     time without counting resources cannot hang a run. An answer cut by it is
@@ -21,3 +23,7 @@ from __future__ import annotations
 DEFAULT_RLIMIT = 10_000_000
 DEFAULT_GEOMETRY_RLIMIT = 10_000_000
 DEFAULT_BACKSTOP = 60.0
+
+#: Simulations of the closed-loop search of ``baliza verify`` (its search phase;
+#: shrinking a counterexample may spend as many again).
+SEARCH_BUDGET = 25

@@ -15,6 +15,7 @@ from typing import Any
 import z3
 
 from baliza.rules.model import Table
+from baliza.verify.budget import SEARCH_BUDGET
 from baliza.verify.results import Location, Report, Result, Verdict
 from baliza.verify.solver.analysis import Analysis
 from baliza.verify.solver.analysis import results as bmc_results
@@ -32,10 +33,6 @@ def geometry_hook(table: Table, replay: bool = True,
     return list(geometry_results(table, replay=replay, rlimit=options.rlimit,
                                  timeout_s=options.timeout))
 
-
-#: Default budget of the closed-loop search of ``baliza verify``: simulations of the
-#: search phase (shrinking a counterexample may spend as many again).
-SEARCH_BUDGET = 25
 #: Space preset of that search (:data:`verify.closedloop.space.PRESETS`).
 SEARCH_SPACE = "paper"
 

@@ -103,12 +103,12 @@ def build_world(args: argparse.Namespace, table: Any) -> Any:
 def run_and_report(args: argparse.Namespace, controller: Any, table: Any,
                    prebuilt: tuple[Any, Any, list[str]] | None = None) -> int:
     """Run ``controller`` in the world of ``args`` (or ``prebuilt``, the result of
-    :func:`build_world`) and print the outcome."""
+    :func:`build_world`) and print the outcome; the caller has run
+    :func:`check_numbers` on ``args``."""
     from baliza.main import UsageError
     from baliza.sim import FaultSpecError, ScenarioError, run
     from baliza.verify.closedloop.world import table_acceptance, vehicle_of
 
-    check_numbers(args)
     try:
         world, sc, faults = build_world(args, table) if prebuilt is None else prebuilt
         outcome = run(

@@ -75,7 +75,7 @@ def output_file(name: str, path: str | None) -> None:
     p = Path(path)
     if p.is_dir():
         raise UsageError(f"{flag}: {path} is a directory, not a file")
-    parent = p.parent if str(p.parent) else Path(".")
+    parent = p.parent  # Path(".") for a bare file name
     if not parent.is_dir():
         raise UsageError(f"{flag}: directory {str(parent)!r} does not exist")
     if not os.access(parent, os.W_OK):

@@ -13,11 +13,7 @@ import argparse
 from typing import Any
 
 from baliza.commands._judging import add_solver_options, run_checks_command
-
-#: Default simulations of ``baliza verify``'s closed-loop search (the same as
-#: ``baliza.verify.checks.SEARCH_BUDGET``, which a test compares; not imported from
-#: there to keep start-up light).
-SEARCH_BUDGET = 25
+from baliza.verify.budget import SEARCH_BUDGET  # no z3 import: start-up stays light
 
 
 def add_parser(sub: Any) -> None:

@@ -35,6 +35,8 @@ EXPECTED = {
     "guard.gap.ARC1": V,          # implicit stay while the arc is driven (info)
     "guard.fires.S3.refuse": P,
     "guard.fires.S5.centred": P,
+    # PLAN waits on registers only and one of its guards always holds: no deadlock
+    "liveness.deadlock.PLAN": P,
     # declarations: SF2 and SR2 are declared but never read
     "structure.unused.input.SF2": V,
     "structure.unused.input.SR2": V,

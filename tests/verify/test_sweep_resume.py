@@ -23,12 +23,15 @@ from baliza.verify.sweep.grid import (
     ResumeMismatch,
     SweepSpec,
     csv_columns,
+    linspace,
     read_resume,
     sweep,
     sweep_id,
 )
 
-ARGS = ["--d", "45:90:3", "--p", "700:950:4"]
+#: the grid of these tests, (lo, hi, n) [mm]: the same for the library and the command line
+D_RANGE, P_RANGE = (45.0, 90.0, 3), (700.0, 950.0, 4)
+ARGS = ["--d", "{:g}:{:g}:{}".format(*D_RANGE), "--p", "{:g}:{:g}:{}".format(*P_RANGE)]
 
 
 def _cells(path: Path) -> list[tuple[float, float, str]]:
@@ -46,15 +49,8 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tupl
     return out, _cells(out)
 
 
-def _grid(which: str) -> list[float]:
-    import numpy as np
-
-    lo, hi, n = (45.0, 90.0, 3) if which == "d" else (700.0, 950.0, 4)
-    return [float(v) for v in np.linspace(lo, hi, n)]
-
-
 def _spec() -> SweepSpec:
-    return SweepSpec("paper", tuple(_grid("d")), tuple(_grid("p")))
+    return SweepSpec("paper", linspace(*D_RANGE), linspace(*P_RANGE))
 
 
 def test_cut_at_random_bytes_then_resume(reference: tuple[Path, list[tuple[float, float, str]]],

@@ -439,18 +439,11 @@ def _run_guided(runner: Runner, seed: int, popsize: int = 5) -> Evaluation | Non
         score = ev.judgement.score(props)
         return score if math.isfinite(score) else 1e3
 
-    if n == 0:
-        try:
-            objective(np.zeros(0))
-        except _GuidedFound:
-            runner.note_found(found[0])
-            runner.stopped_by = "found"
-            return found[0]
-        except _Stop:
-            return None
-        return None
     restart = 0
     try:
+        if n == 0:  # nothing to optimise: the one point of the space
+            objective(np.zeros(0))
+            return None
         while True:
             differential_evolution(
                 objective, bounds=[(0.0, 1.0)] * n, seed=seed + 7919 * restart,

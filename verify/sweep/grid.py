@@ -205,8 +205,8 @@ class ResumedRows:
 
 
 def read_csv(path: str | os.PathLike[str]) -> list[dict[str, str]]:
-    """Rows of a sweep CSV (empty when the file does not exist); the stamp line, a torn
-    last line and rows that do not parse are skipped."""
+    """Rows of a sweep CSV (empty when the file does not exist); a torn last line, rows
+    that do not parse and duplicates are skipped."""
     return read_resume(path, None).rows
 
 
@@ -219,29 +219,32 @@ def _split_lines(data: bytes) -> tuple[list[str], bool]:
     return lines[:-1], torn and bool(lines[-1])
 
 
-def _valid_row(row: dict[str, str | None], cells: set[tuple[float, float]] | None) -> bool:
+def _valid_row(row: dict[str, str | None]) -> bool:
+    """Every column present, its numbers parse and its outcome is a class."""
     if None in row or any(row.get(c) is None for c in csv_columns()):
         return False  # too many or too few fields
     if row["outcome"] not in CLASSES:
         return False
     try:
-        key = _key(row["d"] or "", row["p"] or "")
+        _key(row["d"] or "", row["p"] or "")
         float(row["runs"] or "")
         for c in CLASSES:
             float(row[f"rate_{c}"] or "")
     except ValueError:
         return False
-    return cells is None or key in cells
+    return True
 
 
-def read_resume(path: str | os.PathLike[str], spec: SweepSpec | None) -> ResumedRows:
+def read_resume(path: str | os.PathLike[str], spec: SweepSpec | None,
+                sid: str | None = None) -> ResumedRows:
     """The complete, valid rows of a sweep CSV, for ``spec`` (``None``: any sweep).
 
     A row is kept only if its line is complete (ends in a newline), it has every
     column, its numbers parse, its outcome is a class, and its cell belongs to the
     grid of ``spec``; the first row of a cell wins. With ``spec``, a complete row
     of another sweep (its ``sweep`` column is not :func:`sweep_id`) makes the
-    whole file :class:`ResumeMismatch`: it is not this sweep's CSV.
+    whole file :class:`ResumeMismatch`: it is not this sweep's CSV. ``sid`` is
+    :func:`sweep_id` of ``spec`` when the caller has it already.
     """
     if not os.path.exists(path):
         return ResumedRows([], 0, False)
@@ -254,11 +257,12 @@ def read_resume(path: str | os.PathLike[str], spec: SweepSpec | None) -> Resumed
         raise ResumeMismatch(f"{path}: not a sweep CSV of this baliza version (its header "
                              "differs); write a new --out")
     cells = {_key(*c) for c in spec.cells()} if spec is not None else None
-    sid = sweep_id(spec) if spec is not None else None
+    if sid is None and spec is not None:
+        sid = sweep_id(spec)
     kept: dict[tuple[float, float], dict[str, str]] = {}
     dropped = int(torn)
     for row in reader:
-        if not _valid_row(row, None):
+        if not _valid_row(row):
             dropped += 1
             continue
         if sid is not None and row["sweep"] != sid:
@@ -441,8 +445,9 @@ def sweep(
     t0 = time.perf_counter()
     done_rows: dict[tuple[float, float], dict[str, Any]] = {}
     kept = ResumedRows([], 0, False)
+    sid = sweep_id(spec)  # reads and hashes the table file: once per sweep
     if resume and out is not None and os.path.exists(out) and os.path.getsize(out) > 0:
-        kept = read_resume(out, spec)
+        kept = read_resume(out, spec, sid)
         for row in kept.rows:
             done_rows[_key(row["d"], row["p"])] = row
     cells = [c for c in spec.cells() if _key(*c) not in done_rows]
@@ -452,7 +457,6 @@ def sweep(
     run = executor if executor is not None else local_executor(workers)
     bar = Progress(len(cells), progress)
     fh: TextIO | None = None
-    sid = sweep_id(spec)
     if out is not None:
         fh = _open_out(out, kept.rows)
     try:
