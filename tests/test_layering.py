@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 FOLDERS = {"cli": "baliza", "rules": "baliza.rules", "fsm": "baliza.fsm",
            "sim": "baliza.sim", "verify": "baliza.verify"}
 
-_BASE = {"baliza.rules", "baliza.verify.results", "baliza.verify.budget"}
+_BASE = {"baliza.rules", "baliza.verify.results", "baliza.verify.budget", "baliza.verify.progress"}
 
 #: layer -> the layers it may import (besides itself)
 ALLOWED: dict[str, set[str]] = {
@@ -29,6 +29,8 @@ ALLOWED: dict[str, set[str]] = {
     "baliza.sim": set(),
     "baliza.verify.results": {"baliza.rules"},
     "baliza.verify.budget": set(),
+    "baliza.verify.progress": set(),
+    "baliza.verify.blame": _BASE,
     "baliza.verify.solver": _BASE | {"baliza.fsm"},
     "baliza.verify.closedloop": _BASE | {"baliza.fsm", "baliza.sim"},
     "baliza.verify.geometry": _BASE | {"baliza.fsm", "baliza.sim", "baliza.verify.solver",
@@ -37,6 +39,7 @@ ALLOWED: dict[str, set[str]] = {
                                     "baliza.verify.geometry"},
     "baliza.verify.report": _BASE,
     "baliza.verify.checks": _BASE | {"baliza.fsm", "baliza.sim", "baliza.verify.solver",
+                                     "baliza.verify.blame",
                                      "baliza.verify.closedloop", "baliza.verify.geometry"},
     "baliza.verify": set(),
     "baliza": set(),

@@ -3,7 +3,8 @@
 Order: structural (graph, declarations) -> reachability, induction and BMC of the
 invariants (:mod:`verify.solver.analysis`) -> guards and vacuity (:mod:`verify.solver.guards`)
 -> partial operations (:mod:`verify.solver.partial`) -> declared output ranges
-(:mod:`verify.solver.outputs`) -> geometry (:mod:`verify.geometry`,
+(:mod:`verify.solver.outputs`) -> liveness (:mod:`verify.solver.liveness`) -> blame
+(:mod:`verify.blame`: related locations, causes) -> geometry (:mod:`verify.geometry`,
 when that module exists) -> closed-loop search (:func:`closed_loop_results`, a hook).
 """
 
@@ -15,8 +16,10 @@ from typing import Any
 import z3
 
 from baliza.rules.model import Table
+from baliza.verify.blame import fired_steps
 from baliza.verify.budget import SEARCH_BUDGET
-from baliza.verify.results import Location, Report, Result, Verdict
+from baliza.verify.progress import note
+from baliza.verify.results import Location, Related, Report, Result, Verdict
 from baliza.verify.solver.analysis import Analysis
 from baliza.verify.solver.analysis import results as bmc_results
 from baliza.verify.solver.options import Options
@@ -39,23 +42,44 @@ SEARCH_SPACE = "paper"
 
 def _closed_loop_location(table: Table, prop: str, outcome: Any,
                           fired: list[dict[str, Any]]) -> Location:
-    """The table line most related to a closed-loop counterexample: the violated
-    acceptance criterion, else the transition fired last before a collision (or at
-    all), else the table itself."""
-    if prop == "acceptance":
-        failing = [k for k, ok in outcome.acceptance.criteria.items() if not ok]
-        for c in table.acceptance:
-            if c.id in failing:
-                return Location.of(c.loc)
+    """The table line most related to a closed-loop counterexample: the transition
+    that caused it (for an acceptance failure the last one before the end, i.e.
+    the one that entered the state the final transition left; for a collision the
+    one fired last before it; else the last fired), else the table itself."""
     last = None
     if prop == "no-collision" and outcome.collision is not None:
         last = outcome.collision.last_transition
     if not last and fired:
-        last = fired[-1]["rule"]
+        finals = {s.name for s in table.states if s.final}
+        end = len(fired) - 1
+        if prop == "acceptance" and len(fired) > 1 and fired[end]["to"] in finals:
+            end -= 1
+        last = fired[end]["rule"]
     for t in table.transitions:
         if t.id == last:
             return Location.of(t.loc)
     return Location.of(table.loc)
+
+
+def _criteria_related(table: Table, outcome: Any) -> tuple[tuple[Related, ...], str]:
+    """The acceptance criteria a run misses, as related locations with the measured
+    value and the threshold, and the same in words."""
+    from baliza.verify.closedloop.properties import PropertyJudge
+
+    values = PropertyJudge(table).criterion_values(outcome)
+    out, words = [], []
+    for c in table.acceptance:
+        if outcome.acceptance.criteria.get(c.id, True):
+            continue
+        if c.id in values:
+            measured, op, threshold = values[c.id]
+            what = (f"criterion {c.id} ({c.expr}) missed: measured {measured:.6g}, "
+                    f"threshold {op} {threshold:.6g}")
+        else:
+            what = f"criterion {c.id} ({c.expr}) missed"
+        out.append(Related(Location.of(c.loc), what))
+        words.append(what)
+    return tuple(out), "; ".join(words)
 
 
 def closed_loop_results(table: Table, rules: str | None = None, *,
@@ -115,37 +139,71 @@ def closed_loop_results(table: Table, rules: str | None = None, *,
         "min_clearance_mm": data["min_clearance_mm"],
         "acceptance": dict(out.acceptance.criteria),
     }
+    related = fired_steps(table, fired)
+    missed = ""
+    if cex.property == "acceptance":
+        crit, missed = _criteria_related(table, out)
+        related += crit
+        missed = f"; {missed}" if missed else ""
     return [Result(
         f"closed-loop.{cex.property}", f"closed-loop.{cex.property}", Verdict.VIOLATED,
         _closed_loop_location(table, cex.property, out, fired),
-        f"{cex.message} (found by a search of {res.examples} simulations of space "
+        f"{cex.message}{missed} (found by a search of {res.examples} simulations of space "
         f"{sp.preset}, seed {seed}; replay: {cex.replay})",
         witness=witness, severity="error", seconds=time.perf_counter() - t0,
-        details=details)]
+        details=details, related=related)]
 
 
-def check_results(table: Table, options: Options | None = None) -> list[Result]:
+def check_results(table: Table, options: Options | None = None,
+                  timing: dict[str, float] | None = None) -> list[Result]:
     """The results of ``baliza check``: structure, then the z3 analysis (reachability,
-    invariants, guards, vacuity, partial operations, output ranges) in a z3 context
-    of its own, so that the verdicts do not depend on what ran before in the process."""
+    invariants, guards, vacuity, partial operations, output ranges, liveness) in a
+    z3 context of its own, so that the verdicts do not depend on what ran before in
+    the process; then :func:`baliza.verify.blame.blame` (related locations, causes).
+
+    ``timing``, when given, receives the wall time of each phase [s], in order."""
+    from baliza.verify.blame import blame
     from baliza.verify.solver.guards import guard_results, vacuity_results
-    from baliza.verify.solver.liveness import deadlock_results
+    from baliza.verify.solver.liveness import liveness_results
     from baliza.verify.solver.outputs import output_range_results
     from baliza.verify.solver.partial import partial_results
     from baliza.verify.solver.structural import structural_results
 
     opts = options or Options()
+    times: dict[str, float] = {} if timing is None else timing
+    t0 = time.perf_counter()
+
+    phases = ("structure", "analysis", "guards", "vacuity", "partial", "outputs", "liveness")
+
+    def lap(name: str) -> None:
+        nonlocal t0
+        now = time.perf_counter()
+        times[name] = times.get(name, 0.0) + now - t0
+        t0 = now
+        done = phases.index(name) + 1 if name in phases else len(phases)
+        note("check", done, len(phases))
+
+    note("check", 0, len(phases))
     results: list[Result] = list(structural_results(table))
+    lap("structure")
     an = Analysis(table, opts, z3.Context())
     an.run()
     results += bmc_results(an)
+    times.update(an.timing)
+    t0 = time.perf_counter()
+    note("check", 2, len(phases))
     results += guard_results(table, an)
+    lap("guards")
     results += vacuity_results(table, an)
+    lap("vacuity")
     results += partial_results(table, an)
+    lap("partial")
     results += output_range_results(table, an)
+    lap("outputs")
     # last: its queries must not change the term numbering the checks above saw
-    results += deadlock_results(table, an, {r.id: r for r in results})
-    return results
+    results += liveness_results(table, an, {r.id: r for r in results})
+    lap("liveness")
+    return blame(table, results)
 
 
 def run_checks(table: Table, options: Options | None = None, *, geometry: bool = False,
@@ -157,9 +215,15 @@ def run_checks(table: Table, options: Options | None = None, *, geometry: bool =
     :func:`closed_loop_results`; ``strict``: warnings decide the verdict too)."""
     t0 = time.perf_counter()
     opts = options or Options()
-    results = check_results(table, opts)
+    timing: dict[str, float] = {}
+    results = check_results(table, opts, timing)
     if geometry:
+        t1 = time.perf_counter()
         results += geometry_hook(table, options=opts)
+        timing["geometry"] = time.perf_counter() - t1
     if closed_loop:
+        t1 = time.perf_counter()
         results += closed_loop_results(table, rules, budget=search_budget, seed=search_seed)
-    return Report(table.id, table.file, results, time.perf_counter() - t0, strict=strict)
+        timing["closed-loop"] = time.perf_counter() - t1
+    return Report(table.id, table.file, results, time.perf_counter() - t0, strict=strict,
+                  groups=tuple(timing.items()))

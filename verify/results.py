@@ -43,6 +43,25 @@ class Location:
 
 
 @dataclass(frozen=True)
+class Related:
+    """A table line a result also involves, with what happens there.
+
+    Attributes
+    ----------
+    location : Location
+    message : str
+        E.g. ``tick 3: S2.stop fires, POSITION -> PLAN``.
+    step : bool
+        Part of the witness's flow (a transition it fires, in order): SARIF shows
+        these as the ``codeFlows`` thread of the result.
+    """
+
+    location: Location
+    message: str
+    step: bool = False
+
+
+@dataclass(frozen=True)
 class Result:
     """One check's outcome.
 
@@ -63,7 +82,16 @@ class Result:
         How a ``violated`` verdict counts: ``error`` fails the run, ``warning`` and
         ``info`` are reported only.
     seconds : float
-        Wall time of the check.
+        Wall time of this result's own solver queries and replays [s]; work shared
+        by a group of results (the reachability rounds, the inductive candidate set)
+        is counted once, in :attr:`Report.groups`.
+    related : tuple of Related
+        Other table lines involved: the transitions a witness fires, in order; the
+        criterion an acceptance failure misses, with its measured value.
+    cause : str or None
+        The id of the result this one only follows from (e.g. the dead guards of a
+        state proved unreachable follow from ``reach.STATE``); such results have
+        severity ``info`` and do not repeat the cause's verdict.
     """
 
     id: str
@@ -75,6 +103,8 @@ class Result:
     severity: str = "error"
     seconds: float = 0.0
     details: Mapping[str, Any] = field(default_factory=dict)
+    related: tuple[Related, ...] = ()
+    cause: str | None = None
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -88,6 +118,9 @@ class Report:
 
     Attributes
     ----------
+    groups : tuple of (str, float)
+        Wall time of each phase of the run [s], in order (``structure``,
+        ``reachability``, ``invariants``, ``guards``, ...), each counted once.
     strict : bool
         Count results of severity ``warning`` like errors (``--strict``): a
         violated warning makes the run violated, an unknown one inconclusive.
@@ -98,6 +131,7 @@ class Report:
     results: Sequence[Result]
     seconds: float = 0.0
     strict: bool = False
+    groups: tuple[tuple[str, float], ...] = ()
 
     def counts(self, r: Result) -> bool:
         """Whether ``r`` decides the verdict (severity error, or warning when strict)."""

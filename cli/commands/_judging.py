@@ -27,8 +27,10 @@ def add_solver_options(p: argparse.ArgumentParser) -> None:
                    help="wall-clock backstop of one solver query in seconds; an answer cut "
                    f"by it is unknown and machine-dependent (default {DEFAULT_BACKSTOP:g})")
     p.add_argument("--output", "-o", metavar="FILE", help="write the report to FILE")
-    p.add_argument("--max-step", action="store_true",
-                   help="assume inputs change by at most their max_step per tick")
+    p.add_argument("--max-step", action=argparse.BooleanOptionalAction, default=True,
+                   help="assume every input changes by at most its declared max_step per "
+                   "tick, also across missing readings (default: on; --no-max-step "
+                   "allows any jump)")
     p.add_argument("--odometer", metavar="INPUT",
                    help="assume INPUT moves with the sign of the commanded speed")
     p.add_argument("--no-missing", action="store_true",
@@ -46,6 +48,7 @@ def run_checks_command(args: argparse.Namespace) -> int:
     from baliza.main import UsageError
     from baliza.rules import load
     from baliza.verify.checks import run_checks
+    from baliza.verify.progress import Progress, showing
     from baliza.verify.report import render
     from baliza.verify.solver.options import Options
 
@@ -63,10 +66,11 @@ def run_checks_command(args: argparse.Namespace) -> int:
                    rlimit=args.rlimit,
                    missing=not args.no_missing, max_step=args.max_step,
                    odometer=args.odometer)
-    report = run_checks(table, opts, geometry=args.geometry,
-                        closed_loop=args.geometry and args.search_budget > 0,
-                        rules=args.rules, search_budget=args.search_budget,
-                        search_seed=args.search_seed, strict=args.strict)
+    with showing(Progress(sys.stderr)):
+        report = run_checks(table, opts, geometry=args.geometry,
+                            closed_loop=args.geometry and args.search_budget > 0,
+                            rules=args.rules, search_budget=args.search_budget,
+                            search_seed=args.search_seed, strict=args.strict)
     kw: dict[str, Any] = {}
     if args.format == "text":
         enc = getattr(sys.stdout, "encoding", None) or "ascii"

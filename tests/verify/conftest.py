@@ -24,22 +24,28 @@ from baliza.verify.solver.options import Options
 TEST_RLIMIT = 3_000_000
 
 
-_RUNS: dict[tuple[Any, ...], list[Result]] = {}
+_RUNS: dict[tuple[Any, ...], tuple[list[Result], dict[str, float]]] = {}
 _check_results = checks.check_results
 
 
-def memo_check_results(table: Table, options: Options | None = None) -> list[Result]:
+def memo_check_results(table: Table, options: Options | None = None,
+                       timing: dict[str, float] | None = None) -> list[Result]:
     """:func:`verify.checks.check_results`, memoised for the session by the table's
     file and its text and the options: its verdicts are a deterministic function of
     exactly these (``rlimit`` budgets, a fresh z3 context per run). Tables without a
-    readable file are not memoised."""
+    readable file are not memoised; a memoised run fills ``timing`` with the first
+    run's group times."""
     path = Path(table.file)
     if not path.is_file():
-        return _check_results(table, options)
+        return _check_results(table, options, timing)
     key = (str(path.resolve()), path.read_text(encoding="utf-8"), options or Options())
     if key not in _RUNS:
-        _RUNS[key] = _check_results(table, options)
-    return list(_RUNS[key])
+        times: dict[str, float] = {}
+        _RUNS[key] = (_check_results(table, options, times), times)
+    results, times = _RUNS[key]
+    if timing is not None:
+        timing.update(times)
+    return list(results)
 
 
 def _run(table: Table) -> Report:

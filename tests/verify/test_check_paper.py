@@ -37,6 +37,15 @@ EXPECTED = {
     "guard.fires.S5.centred": P,
     # PLAN waits on registers only and one of its guards always holds: no deadlock
     "liveness.deadlock.PLAN": P,
+    # step 3 compares raw compass readings: stuck when phi0 is near +180 deg (the
+    # one error of the table); every other state can always be left, and a final
+    # state stays reachable from each in the guard graph
+    "liveness.stuck.ARC1": V,
+    "liveness.stuck.SEARCH": P,
+    "liveness.stuck.MEASURE": P,
+    "liveness.stuck.ARC2": P,
+    "liveness.final.ARC1": P,
+    "liveness.final.MEASURE": P,
     # declarations: SF2 and SR2 are declared but never read
     "structure.unused.input.SF2": V,
     "structure.unused.input.SR2": V,
@@ -57,8 +66,14 @@ def test_paper_verdict(paper_report: Report, rid: str) -> None:
 
 
 def test_paper_overall(paper_report: Report) -> None:
-    assert paper_report.verdict is Verdict.PROVED
-    assert paper_report.exit_code == 0
+    assert paper_report.verdict is Verdict.VIOLATED
+    assert paper_report.exit_code == 1
+    # exactly one error: the first arc can be stuck near +180 deg
+    errors = [r.id for r in paper_report.results
+              if r.verdict is Verdict.VIOLATED and r.severity == "error"]
+    assert errors == ["liveness.stuck.ARC1"]
+    assert not [r.id for r in paper_report.results
+                if r.verdict is Verdict.UNKNOWN and r.severity == "error"]
     # a complete report: every family is present
     kinds = {r.kind.split(".")[0] for r in paper_report.results}
     assert {"structure", "reach", "register", "invariant", "guard", "partial"} <= kinds

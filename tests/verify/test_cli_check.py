@@ -18,9 +18,13 @@ RLIMIT = ("--rlimit", "3000000")
 
 
 def test_check_paper_json(capsys: pytest.CaptureFixture[str], shared_checks: None) -> None:
-    assert main(["check", "paper", "--format", "json", *RLIMIT]) == 0
+    assert main(["check", "paper", "--format", "json", *RLIMIT]) == 1
     data = json.loads(capsys.readouterr().out)
-    assert data["verdict"] == "proved"
+    assert data["verdict"] == "violated"
+    assert [r["id"] for r in data["results"] if r["verdict"] == "violated"
+            and r["severity"] == "error"] == ["liveness.stuck.ARC1"]
+    assert main(["check", "corrected", "--format", "json", *RLIMIT]) == 0
+    assert json.loads(capsys.readouterr().out)["verdict"] == "proved"
 
 
 def test_check_defect_exit_1(tmp_path: Path, shared_checks: None) -> None:

@@ -17,11 +17,13 @@ import pytest
 
 from baliza.rules import load
 from baliza.verify.results import Verdict
+from baliza.verify.solver.options import Options
 from baliza.verify.solver.properties import invariant_prop
-from baliza.verify.solver.replay import replay
+from baliza.verify.solver.replay import replay, violates_assumptions
 
 DEFECTS = sorted((Path(__file__).parent.parent / "data" / "defects").glob("*.yaml"))
 EXPECT = re.compile(r"^# expect: (\S+) (\d+)\s*$", re.M)
+RELATED = re.compile(r"^# related: (\d+)\s*$", re.M)
 
 
 def _expects(path: Path) -> list[tuple[str, int]]:
@@ -45,6 +47,42 @@ def test_defect_is_caught(path: Path, report_of: Any, report_of_text: Any) -> No
             for r in report.results if r.verdict is not Verdict.PROVED)
     if any(k not in ("invariant.vacuity",) for k, _ in _expects(path)):
         assert report.exit_code == 1
+    # ``# related: LINE``: a violated error carries a related location there (the
+    # edited rule, fired by the witness)
+    for line in map(int, RELATED.findall(path.read_text())):
+        assert any(x.location.line == line for r in report.results
+                   if r.verdict is Verdict.VIOLATED and r.severity == "error"
+                   for x in r.related), f"{path.name}: no related location at line {line}"
+
+
+@pytest.mark.parametrize("path", DEFECTS, ids=lambda p: p.stem)
+def test_every_witness_replays_in_the_reference_engine(path: Path, report_of: Any) -> None:
+    """Every violated result's witness trace: its inputs, fed to a fresh reference
+    engine, take the same transitions through the same states with the same
+    registers, and respect every declared max_step (the default assumption)."""
+    report = report_of(str(path))
+    table = load(str(path))
+    checked = 0
+    for r in report.results:
+        if r.verdict is not Verdict.VIOLATED or not r.witness or not r.witness.get("trace"):
+            continue
+        trace = r.witness["trace"]
+        inputs = [row["inputs"] for row in trace]
+        assert violates_assumptions(table, Options(), inputs) is None, r.id
+        rows, err = replay(table, inputs)
+        assert len(rows) == len(trace), r.id
+        for got, want in zip(rows, trace, strict=True):
+            assert (got["source"], got["state"], got["transition"]) == \
+                (want["source"], want["state"], want["transition"]), (r.id, got["step"])
+            assert got["registers"] == want["registers"], (r.id, got["step"])
+        assert (err is None) == all("error" not in row for row in trace), r.id
+        # the fired transitions are the result's related locations, in order
+        fired = [row["transition"] for row in trace if row["transition"]]
+        steps = [x.message.split(": ", 1)[1].split(" ", 1)[0] for x in r.related if x.step]
+        assert steps == fired, r.id
+        checked += 1
+    assert checked or report.exit_code != 1 or all(
+        r.witness is None or not r.witness.get("trace") for r in report.results)
 
 
 @pytest.mark.parametrize("path", DEFECTS, ids=lambda p: p.stem)

@@ -21,7 +21,7 @@ def _schema() -> dict:
 def test_json_validates(paper_report: Report) -> None:
     data = json.loads(rep.to_json(paper_report))
     jsonschema.validate(data, _schema())
-    assert data["table"] == "paper" and data["verdict"] == "proved"
+    assert data["table"] == "paper" and data["verdict"] == "violated"
     ids = [r["id"] for r in data["results"]]
     assert len(ids) == len(set(ids))
 
@@ -71,7 +71,8 @@ def test_junit(paper_report: Report) -> None:
     assert suite is not None
     cases = suite.findall("testcase")
     assert len(cases) == len(paper_report.results)
-    assert suite.get("failures") == "0"
+    failed = [c.get("name") for c in cases if c.find("failure") is not None]
+    assert suite.get("failures") == str(len(failed)) and failed == ["liveness.stuck.ARC1"]
 
 
 def test_junit_failure_for_violated_error(report_of: Any, report_of_text: Any) -> None:
@@ -85,7 +86,7 @@ def test_junit_failure_for_violated_error(report_of: Any, report_of_text: Any) -
 
 def test_text(paper_report: Report) -> None:
     text = rep.to_text(paper_report)
-    assert "verdict: PROVED" in text.splitlines()[-1]
+    assert "verdict: VIOLATED (exit 1)" in text.splitlines()[-1]
     assert "paper" in text and ":162:" in text or ":16" in text
     ascii_text = rep.to_text(paper_report, ascii_only=True, verbose=True)
     ascii_text.encode("ascii")

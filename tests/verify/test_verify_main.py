@@ -51,10 +51,19 @@ def test_verify_paper_fails_on_the_closed_loop_counterexample(
     assert w["values"] == {"d": 39.0, "p": 771.0}
     assert w["acceptance"]["aligned"] is False and w["outcome"] == "parked"
     assert [f["rule"] for f in w["rules_fired"]][-1] == "S5.centred"
-    # location: the violated acceptance criterion of the table
+    # location: the rule that ended the last step before the final one (S4.near-rear
+    # ends the second arc too early); related: every transition fired, in order, and
+    # the missed criterion with its measured value and threshold
     table = load("paper")
+    near_rear = next(t for t in table.transitions if t.id == "S4.near-rear")
+    assert r["location"]["line"] == near_rear.loc.line
     aligned = next(c for c in table.acceptance if c.id == "aligned")
-    assert r["location"]["line"] == aligned.loc.line
+    steps = [x for x in r["related"] if x["step"]]
+    assert [x["message"].split(": ", 1)[1].split(" ")[0] for x in steps] == \
+        [f["rule"] for f in w["rules_fired"]]
+    (crit,) = [x for x in r["related"] if not x["step"]]
+    assert crit["location"]["line"] == aligned.loc.line
+    assert "measured" in crit["message"] and "threshold <= 0.0349066" in crit["message"]
     assert r["details"]["budget"] == SEARCH_BUDGET and r["details"]["seed"] == 0
     assert r["details"]["simulations"] <= 2 * SEARCH_BUDGET
     # the replay command reproduces the run exactly (same final pose)

@@ -176,12 +176,39 @@ class PropertyJudge:
             return True
         return self.start_state is None and outcome.kind == "parked"
 
+    def criterion_values(self, outcome: Outcome) -> dict[str, tuple[float, str, float]]:
+        """``(measured, op, threshold)`` of every comparison criterion of the run: the
+        two sides of its ``require`` evaluated on the final-pose metrics (NaN where a
+        side cannot be evaluated), in the table's units (mm, rad).
+
+        Examples
+        --------
+        >>> from baliza.rules import load
+        >>> from baliza.verify.closedloop.world import Scenario, simulate
+        >>> t = load("paper")
+        >>> vals = PropertyJudge(t).criterion_values(simulate(t, Scenario(65, 900)))
+        >>> measured, op, threshold = vals["aligned"]
+        >>> op, round(threshold, 6)
+        ('<=', 0.034907)
+        """
+        env = self._metric_env(outcome)
+        out: dict[str, tuple[float, str, float]] = {}
+        for cid, (left_fn, right_fn, op) in self._sides.items():
+            try:
+                out[cid] = (float(left_fn(env)), op, float(right_fn(env)))
+            except (ArithmeticError, ValueError):
+                out[cid] = (math.nan, op, math.nan)
+        return out
+
+    def _metric_env(self, outcome: Outcome) -> dict[str, Any]:
+        env: dict[str, Any] = dict(self.constants)
+        for name in METRICS:
+            env[name] = float(getattr(outcome.metrics, name))
+        return env
+
     def criterion_margins(self, outcome: Outcome) -> dict[str, float]:
         """Relative margin per acceptance criterion (negative iff it fails)."""
-        env: dict[str, Any] = dict(self.constants)
-        m = outcome.metrics
-        for name in METRICS:
-            env[name] = float(getattr(m, name))
+        env = self._metric_env(outcome)
         out: dict[str, float] = {}
         for cid, _, _fn in self._criteria:
             passed = outcome.acceptance.criteria.get(cid, False)

@@ -8,7 +8,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from baliza.verify.report.common import SCHEMA_ID, summary
-from baliza.verify.results import Report
+from baliza.verify.results import Location, Report
 
 
 def _clean(v: Any) -> Any:
@@ -22,6 +22,10 @@ def _clean(v: Any) -> Any:
     return v
 
 
+def _loc(loc: Location) -> dict[str, Any]:
+    return {"file": loc.file, "line": loc.line, "column": loc.column}
+
+
 def to_json_data(report: Report) -> dict[str, Any]:
     """The report as the JSON document of ``verify/report/schema.json``."""
     results = []
@@ -31,12 +35,14 @@ def to_json_data(report: Report) -> dict[str, Any]:
             "kind": r.kind,
             "verdict": r.verdict.value,
             "severity": r.severity,
-            "location": None if r.location is None else {
-                "file": r.location.file, "line": r.location.line, "column": r.location.column},
+            "location": None if r.location is None else _loc(r.location),
             "message": r.message,
             "witness": _clean(r.witness) if r.witness is not None else None,
             "seconds": round(float(r.seconds), 6),
             "details": _clean(dict(r.details)),
+            "related": [{"location": _loc(x.location), "message": x.message, "step": x.step}
+                        for x in r.related],
+            "cause": r.cause,
         })
     return {
         "schema": SCHEMA_ID,
@@ -45,6 +51,7 @@ def to_json_data(report: Report) -> dict[str, Any]:
         "verdict": report.verdict.value,
         "exit_code": report.exit_code,
         "seconds": round(float(report.seconds), 6),
+        "groups": {g: round(float(t), 6) for g, t in report.groups},
         "summary": summary(report),
         "results": results,
     }

@@ -1,5 +1,8 @@
 """SARIF 2.1.0: one ``result`` per check, ``ruleId`` = kind, ``level`` from severity and
-verdict, the location as a region of the rule file (relative URIs with ``%SRCROOT%``)."""
+verdict, the location as a region of the rule file (relative URIs with ``%SRCROOT%``);
+the related locations (the transitions a witness fires, the criterion an acceptance
+failure misses) as ``relatedLocations``, and the fired transitions in order as the
+result's ``codeFlows`` thread."""
 
 from __future__ import annotations
 
@@ -10,7 +13,7 @@ from typing import Any
 from urllib.parse import quote
 
 from baliza.verify.report.common import KIND_TITLES, group
-from baliza.verify.results import Report, Result, Verdict
+from baliza.verify.results import Location, Report, Result, Verdict
 
 
 def _level(r: Result) -> str:
@@ -44,6 +47,11 @@ def _artifact(file: str) -> dict[str, Any]:
     return {"uri": rel, "uriBaseId": SRCROOT}
 
 
+def _physical(loc: Location) -> dict[str, Any]:
+    return {"artifactLocation": _artifact(loc.file),
+            "region": {"startLine": max(1, loc.line), "startColumn": max(1, loc.column)}}
+
+
 def to_sarif_data(report: Report, root: str | None = None) -> dict[str, Any]:
     """SARIF 2.1.0 log of the report.
 
@@ -65,10 +73,22 @@ def to_sarif_data(report: Report, root: str | None = None) -> dict[str, Any]:
             "properties": {"id": r.id, "verdict": r.verdict.value, "severity": r.severity},
         }
         if r.location is not None:
-            res["locations"] = [{"physicalLocation": {
-                "artifactLocation": _artifact(r.location.file),
-                "region": {"startLine": max(1, r.location.line),
-                           "startColumn": max(1, r.location.column)}}}]
+            res["locations"] = [{"physicalLocation": _physical(r.location)}]
+        if r.related:
+            res["relatedLocations"] = [
+                {"id": i, "physicalLocation": _physical(x.location), "message": {"text": x.message}}
+                for i, x in enumerate(r.related)]
+        steps = [x for x in r.related if x.step]
+        if steps:
+            res["codeFlows"] = [{
+                "message": {"text": "the transitions the witness fires, in order"},
+                "threadFlows": [{"locations": [
+                    {"location": {"physicalLocation": _physical(x.location),
+                                  "message": {"text": x.message}},
+                     "executionOrder": n}
+                    for n, x in enumerate(steps)]}]}]
+        if r.cause is not None:
+            res["properties"]["cause"] = r.cause
         results.append(res)
     return {
         "$schema": "https://json.schemastore.org/sarif-2.1.0.json",

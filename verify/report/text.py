@@ -98,6 +98,13 @@ def to_text(report: Report, *, verbose: bool = False, ascii_only: bool = False) 
             out.append(f" {mark} {word:8s} {r.id}{sev}")
             loc = where(r)
             out.append(f"     {loc + ': ' if loc else ''}{r.message}")
+            if r.cause is not None:
+                out.append(f"       follows from: {r.cause}")
+            if r.related and r.verdict is not Verdict.PROVED:
+                for x in r.related:
+                    out.append(f"       {'at' if x.step else 'see'} "
+                               f"{x.location.file}:{x.location.line}:{x.location.column}: "
+                               f"{x.message}")
             show = r.witness and (r.verdict is not Verdict.PROVED or verbose)
             if show and r.witness:
                 w = r.witness

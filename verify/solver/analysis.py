@@ -21,6 +21,7 @@ and invariant verdicts into :class:`verify.results.Result` rows.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -29,6 +30,7 @@ from typing import Any
 import z3
 
 from baliza.rules.model import Table
+from baliza.verify.progress import note
 from baliza.verify.results import Location, Result, Verdict
 from baliza.verify.solver.induction import houdini, k_induction
 from baliza.verify.solver.options import Options, new_solver, timed_check
@@ -39,7 +41,7 @@ from baliza.verify.solver.properties import (
     range_prop,
     state_absent_prop,
 )
-from baliza.verify.solver.replay import confirm
+from baliza.verify.solver.replay import REACH_REALISE_BUDGET, confirm
 from baliza.verify.solver.transition import Config, Encoder, Tick, Unrolling
 
 
@@ -75,6 +77,11 @@ class Analysis:
     notes: list[str] = field(default_factory=list)
     witnesses: list[list[dict[str, Any]]] = field(default_factory=list)
     fires: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    #: wall time of each phase of :meth:`run` [s]: reachability, induction, refutation
+    timing: dict[str, float] = field(default_factory=dict)
+    #: state or transition -> the depths at which the reachability rounds proved that
+    #: no trace enters it (state) or fires it (transition) at exactly that depth
+    unsat_at: dict[str, set[int]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.enc = Encoder(self.table, self.options, prefix="", z3ctx=self.z3ctx)
@@ -91,39 +98,81 @@ class Analysis:
 
     def find(self, target: Callable[[int, Unrolling], z3.BoolRef], depth: int,
              accept: Callable[[list[dict[str, Any]], str | None, int], bool],
-             start: int = 1, defined_last: bool = True
+             start: int = 1, defined_last: bool = True, share: int = 1,
+             skip: Callable[[int], bool] | None = None
              ) -> tuple[Verdict | None, list[dict[str, Any]] | None, str]:
         """Shortest trace (k = start..depth ticks) where ``target(k)`` holds, replayed.
+
+        ``share``: each query gets ``1/share`` of the resource limit (the searches
+        whose answer can only be a warning or a note spend less); ``skip(k)``: depths
+        already known to have no such trace. Then the replayed traces found so far
+        are tried (:meth:`known_witness`).
 
         Returns ``(VIOLATED, rows, "")`` for a confirmed witness, ``(None, None, "")``
         when there is none up to ``depth``, ``(UNKNOWN, None, reason)`` otherwise.
         """
         reason = ""
-        for k in range(start, depth + 1):
-            u = self.unroll_to(k)
-            assumptions = u.until(k) if defined_last else u.until(k - 1)
-            res, why = timed_check(self.solver, self.options, *assumptions, target(k, u))
-            if res == z3.sat:
-                m = self.solver.model()
-                ins = u.trace_inputs(m, k)
-                states = u.model_states(m, k)
-
-                def ok(r: list[dict[str, Any]], e: str | None, k: int = k) -> bool:
-                    return accept(r, e, k)
-
-                rows = confirm(self.table, ins, ok, states)
-                if rows is not None:
-                    self.witnesses.append(rows)
-                    return Verdict.VIOLATED, rows, ""
-                reason = (f"z3 found a {k}-tick trace (under abstraction or real arithmetic) "
-                          "that the float replay did not confirm")
-            elif res == z3.unknown:
-                # deeper unrollings only get harder: do not spend the budget again
-                reason = f"solver: {why} at depth {k} (deeper depths not tried)"
-                break
+        opts = self.options
+        if share > 1 and opts.rlimit > 0:
+            opts = dataclasses.replace(opts, rlimit=max(1, opts.rlimit // share))
+            self.solver.set("rlimit", opts.rlimit)
+        try:
+            for k in range(start, depth + 1):
+                if skip is not None and skip(k):
+                    continue
+                verdict, rows, why = self._find_at(k, target, accept, defined_last, opts)
+                if verdict is Verdict.VIOLATED:
+                    return verdict, rows, ""
+                if verdict is Verdict.UNKNOWN:
+                    reason = why
+                    if why.startswith("solver:"):
+                        break
+        finally:
+            if share > 1 and self.options.rlimit > 0:
+                self.solver.set("rlimit", self.options.rlimit)
+        # a replayed trace another check already found may be a witness too (any
+        # prefix of a replayed trace is one): deterministic, in the order found
+        known = self.known_witness(accept)
+        if known is not None:
+            return Verdict.VIOLATED, known, ""
         if reason:
             return Verdict.UNKNOWN, None, reason
         return None, None, ""
+
+    def _find_at(self, k: int, target: Callable[[int, Unrolling], z3.BoolRef],
+                 accept: Callable[[list[dict[str, Any]], str | None, int], bool],
+                 defined_last: bool, opts: Options
+                 ) -> tuple[Verdict | None, list[dict[str, Any]] | None, str]:
+        """One depth of :meth:`find`."""
+        u = self.unroll_to(k)
+        assumptions = u.until(k) if defined_last else u.until(k - 1)
+        res, why = timed_check(self.solver, opts, *assumptions, target(k, u))
+        if res == z3.sat:
+            m = self.solver.model()
+            ins = u.trace_inputs(m, k)
+            states = u.model_states(m, k)
+            rows = confirm(self.table, ins, accept, states, options=self.options)
+            if rows is not None:
+                self.witnesses.append(rows)
+                return Verdict.VIOLATED, rows, ""
+            return Verdict.UNKNOWN, None, (
+                f"z3 found a {k}-tick trace (under abstraction or real arithmetic) "
+                "that the float replay did not confirm")
+        if res == z3.unknown:
+            # deeper unrollings only get harder: do not spend the budget again
+            return Verdict.UNKNOWN, None, f"solver: {why} at depth {k} (deeper depths not tried)"
+        return None, None, ""
+
+    def known_witness(self, accept: Callable[[list[dict[str, Any]], str | None, int], bool]
+                      ) -> list[dict[str, Any]] | None:
+        """The shortest prefix, of the first replayed trace found so far that has one,
+        which ``accept`` takes (``None`` if none does)."""
+        for rows in list(self.witnesses):
+            for n in range(1, len(rows) + 1):
+                prefix = rows[:n]
+                if accept(prefix, prefix[-1].get("error"), n):
+                    return prefix
+        return None
 
     # -- reachability ----------------------------------------------------------------
 
@@ -141,6 +190,7 @@ class Analysis:
                 st.verdict, st.how = Verdict.VIOLATED, "initial state"
         sid, tid = self.enc.sid, self.enc.tid
         for k in range(1, self.options.depth + 1):
+            note("reachability (BMC depth)", k - 1, self.options.depth)
             if all(st.verdict is Verdict.VIOLATED for st in self.reach.values()) and \
                     all(t.id in self.fires for t in self.table.transitions):
                 break
@@ -162,13 +212,15 @@ class Analysis:
                         self.reach[n].how = f"solver: {why}"
                     break
                 if res != z3.sat:
+                    for n in todo_s + todo_t:
+                        self.unsat_at.setdefault(n, set()).add(k)
                     break
                 # the model (and the target) stay referenced until the next round: z3
                 # recycles the ids of freed terms, and the ids decide its tie-breaks
                 m = self.solver.model()
                 tried.add(self._reach_model(k, u, m, todo_s))
-        for st in self.reach.values():
-            st.seconds = time.perf_counter() - t0
+        # shared by every reach result: counted once, in the group time
+        self.timing["reachability"] = time.perf_counter() - t0
 
     def _reach_model(self, k: int, u: Unrolling, m: z3.ModelRef, todo_s: list[str]) -> str:
         """Replay the trace of a model of the round at depth ``k`` and cover what it
@@ -180,10 +232,15 @@ class Analysis:
         last_state, last_tr = states[-1], (self.table.transitions[fired].id
                                            if fired >= 0 else None)
 
-        def ok(r: list[dict[str, Any]], e: str | None) -> bool:
-            return e is None and r[-1]["state"] == last_state and r[-1]["transition"] == last_tr
+        def ok(r: list[dict[str, Any]], e: str | None, n: int) -> bool:
+            # a realisation under max_step may fire the last transition a tick
+            # earlier: what counts is that the trace covers the round's target
+            return e is None and len(r) == n and (
+                r[-1]["state"] == last_state and r[-1]["transition"] == last_tr
+                or name in {x["state"] for x in r} | {x["transition"] for x in r})
 
-        rows = confirm(self.table, ins, ok, states)
+        rows = confirm(self.table, ins, ok, states, options=self.options,
+                       budget=REACH_REALISE_BUDGET)
         if rows is not None:
             self.witnesses.append(rows)
             self._cover(rows)
@@ -215,7 +272,7 @@ class Analysis:
         cands = ranges + table_props + unreached + aux_props(t)
         t0 = time.perf_counter()
         proved = houdini(t, self.options, self.z3ctx, cands, self.notes)
-        hseconds = time.perf_counter() - t0
+        self.timing["induction"] = time.perf_counter() - t0
         self.proved = list(proved)
         proved_ids = {p.id for p in proved}
         for p in ranges + table_props:
@@ -223,19 +280,22 @@ class Analysis:
             self.props[p.id] = st
             if p.id in proved_ids:
                 st.verdict, st.how = Verdict.PROVED, "1-inductive (with the other proved lemmas)"
-                st.seconds = hseconds
         for p in unreached:
             st = self.reach[p.id.split(".", 1)[1]]
             if p.id in proved_ids:
                 st.verdict, st.how = Verdict.PROVED, "unreachable: proved by induction"
         # the rest: BMC for a counterexample, then k-induction
-        for p in ranges + table_props:
+        t0 = time.perf_counter()
+        rest = ranges + table_props
+        for n, p in enumerate(rest):
+            note("invariants (BMC, k-induction)", n, len(rest))
             st = self.props[p.id]
             if st.verdict is Verdict.PROVED:
                 continue
             t1 = time.perf_counter()
             self._refute_or_induct(st)
             st.seconds = time.perf_counter() - t1
+        self.timing["refutation"] = time.perf_counter() - t0
 
     def _refute_or_induct(self, st: PropStatus) -> None:
         """A replayed counterexample of ``st.prop`` within the BMC depth, else a proof

@@ -93,6 +93,11 @@ from baliza.verify.solver.numerals import rational
 Value = Any
 
 
+def _is_number(v: object) -> bool:
+    """A z3 numeral (a rational or algebraic value), not a term with variables."""
+    return isinstance(v, z3.ArithRef) and (z3.is_rational_value(v) or z3.is_algebraic_value(v))
+
+
 @dataclass(frozen=True)
 class Obligation:
     """A partial operation: where ``when`` holds the engine evaluates it, and it
@@ -305,7 +310,12 @@ class Ctx(LemmaTrig, ExactTrig):
         a, b = self._val(e.left, env, w), self._val(e.right, env, w)
         if isinstance(a, Ang) or isinstance(b, Ang):
             a, b = self._angle_compare(e, a, b)
-        return _COMPARE[e.op](a, b)
+        out = _COMPARE[e.op](a, b)
+        if _is_number(a) and _is_number(b):
+            # constants on both sides (e.g. 'W > 0'): fold, exactly, so that an
+            # equivalent guard gets the same term
+            return z3.BoolVal(z3.is_true(z3.simplify(out)), self.z3ctx)
+        return out
 
     def _boolop(self, e: BoolOp, env: Mapping[str, Value], w: z3.BoolRef | None) -> z3.BoolRef:
         parts: list[z3.BoolRef] = []
@@ -320,6 +330,16 @@ class Ctx(LemmaTrig, ExactTrig):
             else:
                 cond = z3.And(w, *[z3.Not(p) for p in parts]) if parts else w
             parts.append(self._val(v, env, cond))
+        # literal operands fold away ('X and true' is X, 'true or X' is true), so that
+        # an equivalent guard gets the same term
+        unit, zero = (z3.is_true, z3.is_false) if e.op == "and" else (z3.is_false, z3.is_true)
+        if any(zero(p) for p in parts):
+            return z3.BoolVal(e.op == "or", self.z3ctx)
+        parts = [p for p in parts if not unit(p)]
+        if len(parts) == 1:
+            return parts[0]
+        if not parts:
+            return z3.BoolVal(e.op == "and", self.z3ctx)
         return z3.And(*parts, self.z3ctx) if e.op == "and" else z3.Or(*parts, self.z3ctx)
 
     def _cond(self, e: Cond, env: Mapping[str, Value], w: z3.BoolRef | None) -> Value:

@@ -37,6 +37,7 @@ import z3
 from baliza.rules.evaluate import EvalError, compile_scalar
 from baliza.rules.expr import Name
 from baliza.rules.model import Table, Transition
+from baliza.verify.progress import note
 from baliza.verify.results import Location, Result, Verdict
 from baliza.verify.solver.analysis import Analysis, Frame
 from baliza.verify.solver.numerals import model_value
@@ -82,6 +83,18 @@ def _probe(table: Table, point: dict[str, Any],
     return None
 
 
+def _pins(table: Table, enc: Encoder, trs: list[Transition]) -> dict[str, z3.BoolRef]:
+    """For every constant the guards of ``trs`` read whose term is not the engine's
+    float itself (a transcendental constant, enclosed): "equals that float",
+    exactly. A query under these decides a boundary the enclosure leaves open."""
+    out = {}
+    for n in sorted(set().union(*(t.guard.names() for t in trs)) & set(table.constants)):
+        term = enc.ctx.const(n)
+        if not z3.is_rational_value(term):
+            out[n] = term == enc.real(table.constants[n])
+    return out
+
+
 def _both(table: Table, pair: list[Transition]) -> Callable[[dict[str, Any]], bool]:
     def ok(p: dict[str, Any]) -> bool:
         return _eval_guards(table, pair, p) == [True, True]
@@ -92,11 +105,13 @@ def _both(table: Table, pair: list[Transition]) -> Callable[[dict[str, Any]], bo
 def guard_results(table: Table, an: Analysis) -> list[Result]:
     """All guard results of ``table`` (``an`` must have run)."""
     out: list[Result] = []
-    for s in table.states:
+    for k, s in enumerate(table.states):
+        note("guards (states)", k, len(table.states))
         trs = list(table.outgoing(s.name))
         if not trs:
             continue
         out.extend(_state(table, an, s.name, trs, s.complete))
+    note("guards (states)", len(table.states), len(table.states))
     return out
 
 
@@ -113,7 +128,13 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
     guards = [enc.ctx.bool(t.guard, env) for t in trs]
     fr.flush()
     res: list[Result] = []
-    tag = lambda: time.perf_counter() - t0  # noqa: E731
+    last = [t0]
+
+    def tag() -> float:
+        """The time since the previous result of this state: this result's own [s]."""
+        now = time.perf_counter()
+        dt, last[0] = now - last[0], now
+        return dt
 
     last_why = [""]
 
@@ -161,10 +182,27 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
             elif r == z3.sat and m is not None:
                 pt0 = _point(fr, x, m, state)
                 got = _probe(table, pt0, _both(table, [a, b]))
+                at = ""
+                if got is None:
+                    # the model may sit in the enclosure of a transcendental constant:
+                    # decide at the engine's value of every constant the guards read
+                    pins = _pins(table, enc, [a, b])
+                    if pins:
+                        r, m = check(guards[i], guards[j], *pins.values())
+                        at = f" at the engine's value of {', '.join(sorted(pins))}"
+                        if r == z3.unsat:
+                            res.append(Result(rid, "guard.overlap", Verdict.PROVED, loc,
+                                              f"guards of {a.id} and {b.id} never hold "
+                                              f"together{at}", severity="warning",
+                                              seconds=tag()))
+                            continue
+                        if r == z3.sat and m is not None:
+                            pt0 = _point(fr, x, m, state)
+                            got = _probe(table, pt0, _both(table, [a, b]))
                 pt = got or pt0
                 if got is not None:
                     res.append(Result(rid, "guard.overlap", Verdict.VIOLATED, loc,
-                                      f"guards of {a.id} and {b.id} can hold together; "
+                                      f"guards of {a.id} and {b.id} can hold together{at}; "
                                       f"{a.id} (earlier in the file) takes priority",
                                       witness=pt, severity="warning", seconds=tag()))
                 else:
@@ -222,6 +260,10 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
     return res
 
 
+#: :func:`_fires` gives each query 1/FIRES_SHARE of the resource limit
+FIRES_SHARE = 5
+
+
 def _fires(table: Table, an: Analysis, t: Transition, loc: Location,
            tag: Callable[[], float]) -> Result:
     tix = an.enc.tid[t.id]
@@ -237,7 +279,11 @@ def _fires(table: Table, an: Analysis, t: Transition, loc: Location,
     def accept(rows: list[dict[str, Any]], err: str | None, k: int) -> bool:
         return err is None and len(rows) == k and rows[-1]["transition"] == t.id
 
-    verdict, found, reason = an.find(target, an.options.depth, accept)
+    # a coverage fact (severity info/warning): a fifth of the budget per query, and
+    # not again at the depths the reachability rounds already proved impossible
+    done = an.unsat_at.get(t.id, set())
+    verdict, found, reason = an.find(target, an.options.depth, accept, share=FIRES_SHARE,
+                                     skip=done.__contains__)
     if verdict is Verdict.VIOLATED:
         return Result(f"guard.fires.{t.id}", "guard.fires", Verdict.PROVED, loc,
                       f"transition {t.id} fires on a replayed {len(found or [])}-tick trace",

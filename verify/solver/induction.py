@@ -49,11 +49,13 @@ def induction_frame(table: Table, options: Options, z3ctx: z3.Context, k: int,
     s.add(enc.in_domain(x), enc.state_range(c))
     s.add(*[z3.Implies(o.ob.when, o.ob.ok) for o in obs])
     configs, ticks, outputs = [c], [x], [outs]
+    last = enc.last_readings(x)
     for i in range(k):
         x2 = enc.tick(str(i + 1))
         c2 = enc.config(str(i + 2))
         st = enc.step(configs[-1], x2, c2)
-        s.add(*st.relation, st.defined, *enc.link(ticks[-1], outputs[-1], x2))
+        s.add(*st.relation, st.defined, *enc.link(ticks[-1], outputs[-1], x2, last))
+        last = enc.last_readings(x2, last)
         configs.append(c2)
         ticks.append(x2)
         outputs.append(st.outputs)
@@ -75,7 +77,7 @@ def houdini(table: Table, options: Options, z3ctx: z3.Context, candidates: list[
     terms = {p.id: p.build(benc, u.configs[1], u.ticks[0], u.steps[0].outputs)
              for p in candidates}
     u.flush()
-    alive = filter_goals(bs, u.until(1), candidates, terms)
+    alive = filter_goals(bs, u.until(1), candidates, terms, options=options)
     fr = induction_frame(table, options, z3ctx, 1, "h")
     s, cs, xs, outs, enc = fr.solver, fr.configs, fr.ticks, fr.outputs, fr.enc
     hyp = {p.id: z3.Bool(f"hyp.{p.id}", z3ctx) for p in alive}
@@ -89,39 +91,44 @@ def houdini(table: Table, options: Options, z3ctx: z3.Context, candidates: list[
         # nothing can be concluded from an empty frame
         notes.append("induction frame inconsistent or unknown; no lemma kept")
         return []
-    return filter_goals(s, [], alive, goal, hyp)
+    return filter_goals(s, [], alive, goal, hyp, options)
 
 
 def filter_goals(s: z3.Solver, base: list[z3.BoolRef], cands: list[Prop],
                  goal: Mapping[str, z3.BoolRef],
-                 hyp: Mapping[str, z3.BoolRef] | None = None) -> list[Prop]:
+                 hyp: Mapping[str, z3.BoolRef] | None = None,
+                 options: Options | None = None) -> list[Prop]:
     """Drop candidates until no goal of the survivors can be falsified.
 
-    One query asks for a model falsifying *some* goal; every goal false in it
-    is dropped (with ``hyp``, the survivors' hypotheses are re-assumed: Houdini).
-    An ``unknown`` answer falls back to one query per candidate, dropping
-    those not proved."""
+    One query per goal, in the candidates' order: a model falsifying it drops
+    every candidate whose goal is false in that model, and (with ``hyp``, the
+    survivors' hypotheses re-assumed: Houdini) the pass starts again, since the
+    weaker hypotheses may falsify goals proved before. A goal whose query is
+    ``unknown`` is dropped (sound: a lemma is only ever kept when proved). One
+    query per goal rather than one disjunction of all: a disjunction of a dozen
+    goals over trigonometric enclosures can cost z3 a hundred times the sum of
+    the single queries, and single queries keep every answer the same whatever
+    the other candidates are."""
     alive = list(cands)
-    while alive:
+    opts = options or Options()
+    done: set[str] = set()
+    while True:
         assume = base + ([hyp[p.id] for p in alive] if hyp is not None else [])
-        res = s.check(*assume, z3.Or(*[z3.Not(goal[p.id]) for p in alive], s.ctx))
+        todo = [p for p in alive if p.id not in done]
+        if not todo:
+            return alive
+        p = todo[0]
+        res, _ = timed_check(s, opts, *assume, z3.Not(goal[p.id]))
         if res == z3.unsat:
-            break
+            done.add(p.id)
+            continue
+        bad = {p.id}
         if res == z3.sat:
             m = s.model()
-            bad = [p for p in alive
-                   if z3.is_false(m.eval(goal[p.id], model_completion=True))]
-            if bad:
-                alive = [p for p in alive if p not in bad]
-                continue
-        kept = []
-        for p in alive:
-            if s.check(*assume, z3.Not(goal[p.id])) == z3.unsat:
-                kept.append(p)
-        if kept == alive:
-            break
-        alive = kept
-    return alive
+            bad |= {q.id for q in alive if z3.is_false(m.eval(goal[q.id], model_completion=True))}
+        alive = [q for q in alive if q.id not in bad]
+        if hyp is not None:
+            done.clear()
 
 
 def k_induction(table: Table, options: Options, z3ctx: z3.Context, p: Prop,

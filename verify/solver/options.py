@@ -34,7 +34,10 @@ class Options:
     missing : bool
         Model missing readings (exact engine semantics; see :mod:`verify.solver.transition`).
     max_step : bool
-        Assume the declared ``max_step`` of inputs between consecutive ticks.
+        Assume the declared ``max_step`` of inputs (on by default): a present reading
+        differs from the last present one by at most ``max_step`` times the ticks
+        since it (across missing readings); a compass input (unit ``rad``, a range
+        of one turn) is measured around the circle.
     odometer : str or None
         Input that moves with the sign of the commanded speed (an assumption).
     """
@@ -44,14 +47,14 @@ class Options:
     rlimit: int = DEFAULT_RLIMIT
     timeout: float = DEFAULT_BACKSTOP
     missing: bool = True
-    max_step: bool = False
+    max_step: bool = True
     odometer: str | None = None
 
     @property
     def assumptions(self) -> list[str]:
         out = []
         if self.max_step:
-            out.append("inputs change by at most their max_step per tick")
+            out.append("inputs change by at most their declared max_step per tick")
         if self.odometer:
             out.append(f"{self.odometer} moves with the sign of the commanded speed")
         if not self.missing:
@@ -94,7 +97,14 @@ def timed_check(s: z3.Solver, options: Options, *assumptions: z3.BoolRef
                 ) -> tuple[z3.CheckSatResult, str]:
     """``s.check(*assumptions)`` and, for ``unknown``, the reason (budget or backstop)."""
     t0 = time.perf_counter()
-    res = s.check(*assumptions)
+    try:
+        res = s.check(*assumptions)
+    except z3.Z3Exception as exc:
+        # a limit reached inside a preprocessing step surfaces as an exception
+        if "canceled" not in str(exc):
+            raise
+        return z3.unknown, unknown_reason("canceled", options.rlimit, options.timeout,
+                                          time.perf_counter() - t0)
     if res != z3.unknown:
         return res, ""
     return res, unknown_reason(s.reason_unknown(), options.rlimit, options.timeout,

@@ -89,6 +89,16 @@ class Tick:
 
 
 @dataclass
+class LastReadings:
+    """Per input: whether a reading was present so far, the last present one, and
+    the ticks since it (1 = the tick before). See :meth:`Encoder.link`."""
+
+    seen: dict[str, z3.BoolRef]
+    value: dict[str, z3.ArithRef]
+    ticks: dict[str, z3.ArithRef]
+
+
+@dataclass
 class StepObligation:
     """A partial-operation obligation of one tick, with the table element it belongs to."""
 
@@ -249,21 +259,65 @@ class Encoder:
         defined = z3.And(*[z3.Implies(o.ob.when, o.ob.ok) for o in obs], zc)
         return Step(rel, defined, fired, outs, obs)
 
-    def link(self, x: Tick, out: Mapping[str, z3.ArithRef], x2: Tick) -> list[z3.BoolRef]:
-        """Environment assumptions between the ticks ``x`` and ``x2`` (see :class:`Options`)."""
+    def circular(self, name: str) -> bool:
+        """Whether input ``name`` is a compass: unit ``rad`` and a range of exactly one
+        turn. Its ``max_step`` is measured around the circle (a reading may wrap from
+        ``hi`` to ``lo``)."""
+        i = next(i for i in self.table.inputs if i.name == name)
+        return i.unit == "rad" and abs((i.hi - i.lo) - 2 * math.pi) <= 1e-9
+
+    def link(self, x: Tick, out: Mapping[str, z3.ArithRef], x2: Tick,
+             last: LastReadings | None = None, max_step: bool = True) -> list[z3.BoolRef]:
+        """Environment assumptions between the ticks ``x`` and ``x2`` (see :class:`Options`).
+
+        ``last`` (from :meth:`last_readings`) holds, for every input, the last present
+        reading up to ``x`` and the ticks since it: ``max_step`` then bounds the change
+        from that reading by ``max_step`` times the ticks since it, across missing
+        readings. Without ``last`` only consecutive present readings are linked.
+        ``max_step=False`` leaves that assumption out (bounded model checking: its
+        traces are realised under it afterwards, :func:`verify.solver.replay.realise`)."""
         parts: list[z3.BoolRef] = []
+        zc = self.z3ctx
         for i in self.table.inputs:
-            both = z3.And(z3.Not(x.miss[i.name]), z3.Not(x2.miss[i.name]))
-            a, b = x.values[i.name], x2.values[i.name]
-            if self.options.max_step and i.max_step is not None:
-                m = self.real(i.max_step)
-                parts.append(z3.Implies(both, z3.And(b - a <= m, a - b <= m)))
+            b = x2.values[i.name]
+            if max_step and self.options.max_step and i.max_step is not None:
+                if last is None:
+                    prev_ok = z3.Not(x.miss[i.name])
+                    a: z3.ArithRef = x.values[i.name]
+                    n: z3.ArithRef = z3.IntVal(1, zc)
+                else:
+                    prev_ok, a, n = last.seen[i.name], last.value[i.name], last.ticks[i.name]
+                m = self.real(i.max_step) * z3.ToReal(n)
+                close = z3.And(b - a <= m, a - b <= m)
+                if self.circular(i.name):
+                    turn = self.real(i.hi) - self.real(i.lo)
+                    close = z3.Or(close, b - a >= turn - m, a - b >= turn - m)
+                parts.append(z3.Implies(z3.And(prev_ok, z3.Not(x2.miss[i.name])), close))
             if self.options.odometer == i.name:
+                both = z3.And(z3.Not(x.miss[i.name]), z3.Not(x2.miss[i.name]))
+                a = x.values[i.name]
                 sp = out["speed"]
                 parts.append(z3.Implies(both, z3.And(z3.Implies(sp > 0, b >= a),
                                                      z3.Implies(sp < 0, b <= a),
                                                      z3.Implies(sp == 0, b == a))))
         return parts
+
+    def last_readings(self, x: Tick, before: LastReadings | None = None) -> LastReadings:
+        """The last present readings after tick ``x`` (``before``: after the tick
+        before it; ``None`` at the first tick of a path)."""
+        zc = self.z3ctx
+        seen, value, ticks = {}, {}, {}
+        for i in self.table.inputs:
+            miss = x.miss[i.name]
+            if before is None:
+                seen[i.name] = z3.Not(miss)
+                value[i.name] = x.values[i.name]
+                ticks[i.name] = z3.IntVal(1, zc)
+            else:
+                seen[i.name] = z3.Or(before.seen[i.name], z3.Not(miss))
+                value[i.name] = z3.If(miss, before.value[i.name], x.values[i.name])
+                ticks[i.name] = z3.If(miss, before.ticks[i.name] + 1, z3.IntVal(1, zc))
+        return LastReadings(seen, value, ticks)
 
     def prop(self, expr: Expr, states: Sequence[str] | None, c: Config, x: Tick,
              out: Mapping[str, z3.ArithRef]) -> z3.BoolRef:
@@ -313,7 +367,9 @@ class Unrolling:
         d = z3.Bool(f"{enc.prefix}defined@{k}", enc.z3ctx)
         s.add(d == st.defined)
         if self.ticks:
-            s.add(*enc.link(self.ticks[-1], self.steps[-1].outputs, x))
+            # max_step is left out: a deep enough chain of it is beyond z3's nonlinear
+            # arithmetic; every trace found is realised under it when replayed
+            s.add(*enc.link(self.ticks[-1], self.steps[-1].outputs, x, max_step=False))
         self.ticks.append(x)
         self.steps.append(st)
         self.configs.append(c2)
