@@ -33,7 +33,7 @@ EXIT_INTERNAL = 4
 #: modules that contribute sub-commands, in help order
 COMMAND_MODULES: tuple[str, ...] = tuple(f"baliza.commands.{name}" for name in (
     "validate", "schema", "tables", "diagram",
-    "check", "verify",
+    "check", "verify", "report",
     "sim", "manual", "drive",
     "search", "sweep",
 ))
@@ -92,6 +92,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_INVALID
+    #: the command line as given (``baliza report`` prints it in its header)
+    args.argv = list(argv) if argv is not None else sys.argv[1:]
     try:
         return int(args.func(args))
     except RuleErrors as exc:

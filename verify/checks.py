@@ -10,6 +10,7 @@ when that module exists) -> closed-loop search (:func:`closed_loop_results`, a h
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import z3
@@ -60,7 +61,8 @@ def _closed_loop_location(table: Table, prop: str, outcome: Any,
 
 def closed_loop_results(table: Table, rules: str | None = None, *,
                         budget: int = SEARCH_BUDGET, seed: int = 0,
-                        space: str = SEARCH_SPACE) -> list[Result]:
+                        space: str = SEARCH_SPACE,
+                        on_eval: Callable[[Any], None] | None = None) -> list[Result]:
     """A short closed-loop counterexample search for ``baliza verify``.
 
     ``verify.closedloop.search.search`` by the ``hypothesis`` method with ``seed``, at most
@@ -76,6 +78,10 @@ def closed_loop_results(table: Table, rules: str | None = None, *,
       ``info`` (it neither fails the run nor makes it inconclusive) saying how much
       was searched. ``proved`` stays reserved for proofs.
     * ``budget`` 0 disables the search (no results).
+
+    ``on_eval`` is called with every simulation the search runs (a
+    :class:`verify.closedloop.search.Evaluation`; ``baliza report`` keeps their
+    scenarios for its coverage).
     """
     if budget <= 0:
         return []
@@ -91,7 +97,7 @@ def closed_loop_results(table: Table, rules: str | None = None, *,
                        Location.of(table.loc), f"closed-loop search not run: {exc}",
                        severity="info", seconds=time.perf_counter() - t0)]
     res = search(table, name, sp, method="hypothesis", budget=budget, seed=seed,
-                 shrink_budget=budget)
+                 shrink_budget=budget, on_eval=on_eval)
     details = {"method": res.method, "seed": seed, "budget": budget, "space": sp.preset,
                "simulations": res.examples, "search_simulations": res.search_examples,
                "shrink_simulations": res.shrink_examples, "stopped_by": res.stopped_by}
@@ -151,15 +157,18 @@ def check_results(table: Table, options: Options | None = None) -> list[Result]:
 def run_checks(table: Table, options: Options | None = None, *, geometry: bool = False,
                closed_loop: bool = False, rules: str | None = None,
                search_budget: int = SEARCH_BUDGET, search_seed: int = 0,
-               strict: bool = False) -> Report:
+               strict: bool = False,
+               on_eval: Callable[[Any], None] | None = None) -> Report:
     """Every check of ``table`` (:func:`check_results`); ``geometry``/``closed_loop``
     add those families (``rules``, ``search_budget``, ``search_seed``: see
-    :func:`closed_loop_results`; ``strict``: warnings decide the verdict too)."""
+    :func:`closed_loop_results`; ``strict``: warnings decide the verdict too;
+    ``on_eval``: called with every simulation of the search)."""
     t0 = time.perf_counter()
     opts = options or Options()
     results = check_results(table, opts)
     if geometry:
         results += geometry_hook(table, options=opts)
     if closed_loop:
-        results += closed_loop_results(table, rules, budget=search_budget, seed=search_seed)
+        results += closed_loop_results(table, rules, budget=search_budget, seed=search_seed,
+                                       on_eval=on_eval)
     return Report(table.id, table.file, results, time.perf_counter() - t0, strict=strict)

@@ -15,6 +15,16 @@ from baliza.verify.budget import DEFAULT_BACKSTOP, DEFAULT_RLIMIT
 def add_solver_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", choices=("text", "json", "sarif", "junit"), default="text",
                    help="report format")
+    add_query_options(p)
+    p.add_argument("--output", "-o", metavar="FILE", help="write the report to FILE")
+    add_assumption_options(p)
+    p.add_argument("--verbose", "-v", action="store_true",
+                   help="text: show every result and every witness")
+    p.add_argument("--ascii", action="store_true", help="text: ASCII symbols only")
+
+
+def add_query_options(p: argparse.ArgumentParser) -> None:
+    """The bounds and budgets of the z3 queries (``check``, ``verify``, ``report``)."""
     p.add_argument("--depth", type=int, default=10, metavar="K",
                    help="bound of the bounded model checking, in ticks (default 10)")
     p.add_argument("--induction", type=int, default=3, metavar="K",
@@ -26,7 +36,10 @@ def add_solver_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timeout", type=float, default=DEFAULT_BACKSTOP, metavar="S",
                    help="wall-clock backstop of one solver query in seconds; an answer cut "
                    f"by it is unknown and machine-dependent (default {DEFAULT_BACKSTOP:g})")
-    p.add_argument("--output", "-o", metavar="FILE", help="write the report to FILE")
+
+
+def add_assumption_options(p: argparse.ArgumentParser) -> None:
+    """The modelling assumptions and ``--strict`` (``check``, ``verify``, ``report``)."""
     p.add_argument("--max-step", action="store_true",
                    help="assume inputs change by at most their max_step per tick")
     p.add_argument("--odometer", metavar="INPUT",
@@ -36,17 +49,15 @@ def add_solver_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--strict", action="store_true",
                    help="warnings fail the run like errors (a violated warning exits 1, an "
                    "unknown one 3); default: only errors decide the exit code")
-    p.add_argument("--verbose", "-v", action="store_true",
-                   help="text: show every result and every witness")
-    p.add_argument("--ascii", action="store_true", help="text: ASCII symbols only")
 
 
-def run_checks_command(args: argparse.Namespace) -> int:
+def checked_options(args: argparse.Namespace) -> tuple[Any, Any]:
+    """Check the solver and search options of ``args``, load the table and build the
+    solver :class:`~baliza.verify.solver.options.Options`: ``(table, options)``.
+    Raises ``UsageError`` (exit 2) for a bad value, ``RuleErrors`` for a bad table."""
     from baliza.commands import _options as opt
     from baliza.main import UsageError
     from baliza.rules import load
-    from baliza.verify.checks import run_checks
-    from baliza.verify.report import render
     from baliza.verify.solver.options import Options
 
     opt.integer("depth", args.depth, lo=1, hi=200)
@@ -54,7 +65,8 @@ def run_checks_command(args: argparse.Namespace) -> int:
     opt.integer("rlimit", args.rlimit, lo=0, hi=2**32 - 1)
     opt.integer("induction", args.induction, lo=1, hi=50)
     opt.integer("search_budget", args.search_budget, lo=0, hi=100_000)
-    opt.integer("search_seed", args.search_seed, lo=0, hi=2**63 - 1)
+    opt.integer(getattr(args, "seed_option", "search_seed"), args.search_seed, lo=0,
+                hi=2**63 - 1)
     opt.output_file("output", args.output)
     table = load(args.rules)
     if args.odometer and args.odometer not in {i.name for i in table.inputs}:
@@ -63,6 +75,15 @@ def run_checks_command(args: argparse.Namespace) -> int:
                    rlimit=args.rlimit,
                    missing=not args.no_missing, max_step=args.max_step,
                    odometer=args.odometer)
+    return table, opts
+
+
+def run_checks_command(args: argparse.Namespace) -> int:
+    from baliza.main import UsageError
+    from baliza.verify.checks import run_checks
+    from baliza.verify.report import render
+
+    table, opts = checked_options(args)
     report = run_checks(table, opts, geometry=args.geometry,
                         closed_loop=args.geometry and args.search_budget > 0,
                         rules=args.rules, search_budget=args.search_budget,

@@ -134,14 +134,18 @@ def paper_world(sc: Scenario, vehicle: VehicleParams | None = None) -> World:
 
 
 def simulate(table: Table, sc: Scenario, *, record: bool = True,
-             deadline: float | None = None) -> Outcome:
+             deadline: float | None = None,
+             controller: TableController | None = None) -> Outcome:
     """Run ``table`` by the reference engine in the closed loop on scenario ``sc``.
 
     ``deadline`` (a :func:`time.perf_counter` value) stops a run still going when it
-    passes, with outcome ``stopped`` (:func:`sim.loop.run`).
+    passes, with outcome ``stopped`` (:func:`sim.loop.run`). ``controller``: the
+    engine to run (default a new ``TableController(table, record=record)``); pass
+    one built with ``record=True`` to keep its per-tick steps (coverage).
     """
     world = build_world(table, sc)
-    controller = TableController(table, record=record)
+    if controller is None:
+        controller = TableController(table, record=record)
     return run(controller, world, vehicle=vehicle_of(table), dt=sc.dt, t_max=sc.t_max,
                noise=sc.noise, seed=sc.seed, faults=list(sc.faults) or None,
                acceptance=table_acceptance(table), record=record, deadline=deadline)

@@ -22,7 +22,7 @@ Every run is classified (:data:`CLASSES`):
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -168,13 +168,17 @@ class BatchRun:
 
 
 def simulate_batch(table: Table, scenarios: Sequence[Scenario], *,
-                   track_clearance: bool = True) -> BatchRun:
+                   track_clearance: bool = True,
+                   controller: Callable[[Table], KernelController] | None = None
+                   ) -> BatchRun:
     """Run ``table`` on every scenario with the batch kernel (see the module docstring).
 
     Scenarios are grouped by ``(noise, dt)``; each group is one
     :func:`sim.batch.run_batch` call. Scenarios with faults are run by
     :func:`verify.closedloop.simulate`. ``track_clearance=False`` skips the
     exact minimum-clearance bookkeeping (see :func:`sim.batch.run_batch`).
+    ``controller`` builds the batch controller of each group (default
+    :class:`fsm.batch.KernelController`; a subclass may observe the ticks).
     """
     scs = tuple(scenarios)
     n = len(scs)
@@ -195,7 +199,7 @@ def simulate_batch(table: Table, scenarios: Sequence[Scenario], *,
     fired: list[list[tuple[int, str]]] = [[] for _ in range(n)]
     states: list[tuple[str, ...]] = [() for _ in range(n)]
     for (noise, dt), idx in groups.items():
-        kc = KernelController(table)
+        kc = (controller or KernelController)(table)
         sub = run_batch(kc, [w for i in idx if (w := worlds[i]) is not None], vehicle=veh, dt=dt,
                         t_max=[scs[i].t_max for i in idx], noise=noise,
                         seeds=[scs[i].seed for i in idx], track_clearance=track_clearance)
