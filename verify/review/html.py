@@ -398,7 +398,7 @@ def _traceability(review: Review) -> str:
             f"{esc(results[k].id)}</a></li>"
             for k in sorted(row.results, key=lambda k: (_order(results[k]), k)))
         checks = f'<ul class="checks">{checks}</ul>' if checks else ""
-        anchor = "step-" + re.sub(r"[^a-z0-9]+", "-", row.label.lower()).strip("-")
+        anchor = re.sub(r"[^a-z0-9]+", "-", row.label.lower()).strip("-")
         label = esc(row.label) if row.label not in (NO_STEP, OTHER) else \
             f"<em>{esc(row.label)}</em>"
         if row.label == OTHER:
