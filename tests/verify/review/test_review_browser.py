@@ -82,6 +82,25 @@ def test_contrast_formula() -> None:
 def test_report_in_chromium(rules: str, browser: Any, built: Callable[[str], Any],
                             tmp_path: Path) -> None:
     review, path = built(rules)
+    check_in_browser(browser, path, tmp_path / f"{rules}.png",
+                     f"banner-{review.report.verdict.value}")
+
+
+#: reports built elsewhere (``os.pathsep``-separated paths), checked the same way: e.g.
+#: ``BALIZA_REVIEW_HTML=review.html pytest tests/verify/review/test_review_browser.py``
+#: after ``baliza report paper -o review.html`` with the default budgets
+EXTRA = [p for p in os.environ.get("BALIZA_REVIEW_HTML", "").split(os.pathsep) if p]
+
+
+@pytest.mark.skipif(not EXTRA, reason="BALIZA_REVIEW_HTML names no report")
+@pytest.mark.parametrize("path", EXTRA or ["-"])
+def test_given_report_in_chromium(path: str, browser: Any, tmp_path: Path) -> None:
+    check_in_browser(browser, Path(path), tmp_path / "given.png", "banner-")
+
+
+def check_in_browser(browser: Any, path: Path, shot: Path, banner: str) -> None:
+    """Every check of the module docstring on the report at ``path``; the screenshot goes
+    to ``shot``; ``banner`` is (a prefix of) the verdict banner's class."""
     url = path.resolve().as_uri()
     page = browser.new_page(viewport={"width": 1100, "height": 900})
     console: list[str] = []
@@ -123,7 +142,7 @@ def test_report_in_chromium(rules: str, browser: Any, built: Callable[[str], Any
         ratio = contrast(_rgb(fg), _rgb(bg))
         assert ratio >= 4.5, (cls, fg, bg, ratio)
         seen.add(cls.split()[-1])
-    assert {"b-proved", f"banner-{review.report.verdict.value}"} <= seen
+    assert "b-proved" in seen and any(c.startswith(banner) for c in seen), seen
 
     # every in-page link has a target
     missing = page.evaluate(
@@ -180,7 +199,6 @@ def test_report_in_chromium(rules: str, browser: Any, built: Callable[[str], Any
     # the copy button works without errors
     page.click("button.copy")
 
-    shot = tmp_path / f"{rules}.png"
     page.screenshot(path=str(shot), full_page=False)
     assert shot.stat().st_size > 10_000
     page.close()
