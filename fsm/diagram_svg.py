@@ -177,7 +177,8 @@ def to_svg(table: Table, title: str | None = None) -> str:
         parts.append(f'<path class="edge" d="M{x1:.1f},{y1:.1f} L{x2:.1f},{y2:.1f}" '
                      'marker-end="url(#baliza-arrow)"/>')
         ly = label_y.get(e.t.source, y1 + 12)
-        lx = max(x1, x2) + 8 + (pair_count[key] - 1 - k) * 0
+        # right of the rightmost of the parallel edges of this pair
+        lx = max(sx, tx) + NODE_W / 2 + (pair_count[key] - 1) * 7 + 8
         for j, line in enumerate(e.label):
             parts.append(_text(lx, ly + j * LINE_H, line, "lid" if j == 0 else "lg"))
         label_y[e.t.source] = ly + len(e.label) * LINE_H + 2 * LINE_H / 2

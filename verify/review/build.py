@@ -242,7 +242,7 @@ def build_review(table: Table, rules: str, options: Options, *,
     -------
     Review
     """
-    from baliza.verify.checks import run_checks
+    from baliza.verify.checks import SEARCH_SPACE, run_checks
 
     t0 = time.perf_counter()
     raw = Path(table.file).read_bytes()
@@ -254,18 +254,17 @@ def build_review(table: Table, rules: str, options: Options, *,
     settings: dict[str, Any] = {
         "depth": options.depth, "induction": options.induction, "rlimit": options.rlimit,
         "timeout": options.timeout, "search_budget": search_budget,
-        "search_seed": search_seed, "search_method": "hypothesis", "search_space": "paper",
+        "search_seed": search_seed, "search_method": "hypothesis", "search_space": SEARCH_SPACE,
         "max_step": options.max_step, "no_missing": not options.missing,
         "odometer": options.odometer, "strict": strict,
     }
     probe = GuardProbe(table)
-    figures: dict[str, list[Figure]] = {}
     commands: dict[str, str] = {}
     replays: dict[str, str] = {}
     verify_cmd = _verify_command(rules, settings)
     with tempfile.TemporaryDirectory(prefix="baliza-report-") as tmp:
         _search_coverage(table, probe, evaluations)
-        figures = _closed_loop_figures(table, report, evaluations, Path(tmp), replays)
+        figures = _closed_loop_figures(table, rules, report, evaluations, Path(tmp), replays)
         sweep_map, sweep = None, None
         if sweep_cells is not None and min(sweep_cells) > 0:
             sweep_map, sweep, cmd = _sweep(table, rules, probe, sweep_cells, Path(tmp))
@@ -307,9 +306,11 @@ def _search_coverage(table: Table, probe: GuardProbe, evaluations: Sequence[Any]
         probe.observe_steps("search", controller.trace)
 
 
-def _closed_loop_figures(table: Table, report: Report, evaluations: Sequence[Any],
-                         tmp: Path, replays: dict[str, str]) -> dict[str, list[Figure]]:
-    """Trajectory and sensor figures of every closed-loop counterexample."""
+def _closed_loop_figures(table: Table, rules: str, report: Report,
+                         evaluations: Sequence[Any], tmp: Path,
+                         replays: dict[str, str]) -> dict[str, list[Figure]]:
+    """Trajectory and sensor figures of every closed-loop counterexample: its scenario
+    is the simulation of the search whose replay command the result carries."""
     from baliza.sim import plot
     from baliza.verify.closedloop.world import build_world, simulate
 
@@ -321,7 +322,7 @@ def _closed_loop_figures(table: Table, report: Report, evaluations: Sequence[Any
         if not isinstance(rep, str):
             continue
         sc = next((ev.scenario for ev in evaluations
-                   if _replay_of(ev.scenario, rep) == rep), None)
+                   if ev.scenario.replay_command(rules) == rep), None)
         if sc is None:
             continue
         outcome = simulate(table, sc, record=True)
@@ -342,12 +343,6 @@ def _closed_loop_figures(table: Table, report: Report, evaluations: Sequence[Any
         ]
         replays[r.id] = rep
     return out
-
-
-def _replay_of(sc: Any, rep: str) -> str:
-    """The replay command of scenario ``sc`` with the rules name of ``rep``."""
-    rules = shlex.split(rep)[2] if len(shlex.split(rep)) > 2 else ""
-    return str(sc.replay_command(rules))
 
 
 def _sweep(table: Table, rules: str, probe: GuardProbe, cells: tuple[int, int],

@@ -18,6 +18,7 @@ import html
 import json
 import math
 import re
+import shlex
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -357,7 +358,7 @@ def _header(review: Review) -> str:
         ("SHA-256", f"<code>{esc(review.sha256)}</code>"),
         ("versions", ", ".join(f"{esc(k)} {esc(env[k])}" for k in
                                ("baliza", "Python", "z3", "numpy", "shapely"))),
-        ("command", f"<code>{esc(' '.join(review.argv))}</code>"),
+        ("command", f"<code>{esc(shlex.join(review.argv))}</code>"),
         ("seeds and budgets", esc(budgets)),
         ("assumptions", esc(", ".join(flags) or "none (the defaults of baliza verify)")),
         ("date", esc(env["date"])),
