@@ -157,6 +157,15 @@ _SCRIPT = """
     try { h = decodeURIComponent(h); } catch(e) {}
     openTo(h);
   }
+  // a printed review is complete: every folded section prints open
+  var reopen = [];
+  window.addEventListener('beforeprint', function(){
+    document.querySelectorAll('details:not([open]):not(.badges)').forEach(function(d){
+      reopen.push(d); d.open = true; });
+  });
+  window.addEventListener('afterprint', function(){
+    reopen.forEach(function(d){ d.open = false; }); reopen = [];
+  });
   window.addEventListener('hashchange', fromHash);
   document.addEventListener('DOMContentLoaded', fromHash);
   document.addEventListener('click', function(ev){

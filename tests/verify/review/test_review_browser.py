@@ -201,6 +201,13 @@ def check_in_browser(browser: Any, path: Path, shot: Path, banner: str) -> None:
 
     page.screenshot(path=str(shot), full_page=False)
     assert shot.stat().st_size > 10_000
+
+    # it prints: on A4, without the navigation and the buttons
+    page.emulate_media(media="print")
+    assert page.evaluate("() => getComputedStyle(document.querySelector('nav')).display") \
+        == "none"
+    pdf = page.pdf(format="A4")
+    assert pdf.startswith(b"%PDF") and pdf.count(b"/Type /Page") > 3
     page.close()
 
     assert errors == [] and console == [], (errors, console)
