@@ -1,4 +1,4 @@
-"""What ``baliza check`` and ``baliza verify`` share: the solver options and the run.
+"""What ``baliza check``, ``verify`` and ``report`` share: the solver options and the run.
 
 Exit codes: 0 all proved, 1 a violated error, 2 invalid input, 3 inconclusive.
 """
@@ -7,9 +7,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from baliza.verify.budget import DEFAULT_BACKSTOP, DEFAULT_RLIMIT
+
+if TYPE_CHECKING:  # the command line starts without loading z3
+    from baliza.rules.model import Table
+    from baliza.verify.solver.options import Options
 
 
 def add_solver_options(p: argparse.ArgumentParser) -> None:
@@ -51,10 +55,14 @@ def add_assumption_options(p: argparse.ArgumentParser) -> None:
                    "unknown one 3); default: only errors decide the exit code")
 
 
-def checked_options(args: argparse.Namespace) -> tuple[Any, Any]:
+def checked_options(args: argparse.Namespace,
+                    seed_flag: str = "search_seed") -> tuple[Table, Options]:
     """Check the solver and search options of ``args``, load the table and build the
     solver :class:`~baliza.verify.solver.options.Options`: ``(table, options)``.
-    Raises ``UsageError`` (exit 2) for a bad value, ``RuleErrors`` for a bad table."""
+
+    ``seed_flag`` names the option of the search seed in messages (``baliza report``
+    calls it ``--seed``). Raises ``UsageError`` (exit 2) for a bad value,
+    ``RuleErrors`` for a bad table."""
     from baliza.commands import _options as opt
     from baliza.main import UsageError
     from baliza.rules import load
@@ -65,8 +73,7 @@ def checked_options(args: argparse.Namespace) -> tuple[Any, Any]:
     opt.integer("rlimit", args.rlimit, lo=0, hi=2**32 - 1)
     opt.integer("induction", args.induction, lo=1, hi=50)
     opt.integer("search_budget", args.search_budget, lo=0, hi=100_000)
-    opt.integer(getattr(args, "seed_option", "search_seed"), args.search_seed, lo=0,
-                hi=2**63 - 1)
+    opt.integer(seed_flag, args.search_seed, lo=0, hi=2**63 - 1)
     opt.output_file("output", args.output)
     table = load(args.rules)
     if args.odometer and args.odometer not in {i.name for i in table.inputs}:

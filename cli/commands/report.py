@@ -43,7 +43,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--certify", action="store_true",
                    help="include the certificate of 'baliza certify': refused (exit 2), this "
                    "version has no 'baliza certify'")
-    p.set_defaults(func=cmd_report, seed_option="seed")
+    p.set_defaults(func=cmd_report)
 
 
 def _sweep_cells(text: str) -> tuple[int, int] | None:
@@ -72,7 +72,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     if not str(args.output).lower().endswith((".html", ".htm")):
         raise UsageError(f"--output: {args.output} must end in .html")
     cells = _sweep_cells(args.sweep_cells)
-    table, opts = checked_options(args)
+    table, opts = checked_options(args, seed_flag="seed")
     from baliza.verify.review import build_review, write_html
 
     command = ["baliza", *getattr(args, "argv", sys.argv[1:])]
