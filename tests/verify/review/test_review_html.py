@@ -210,6 +210,20 @@ def test_untrusted_table_text_is_escaped(tmp_path: Path, shared_checks: None) ->
     assert "&lt;b&gt;bold&lt;/b&gt;" in out
 
 
+def test_ids_with_markup_never_reach_the_report(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """Ids and state names are refused by the loader (exit 2) before anything is run;
+    the free texts that may hold markup are escaped (the test above)."""
+    text = PAPER_YAML.read_text(encoding="utf-8")
+    for old, new in (("- id: S1.gap-start", "- id: '<script>x</script>'"),
+                     ("  ARC1:\n", "  '<b>ARC1</b>':\n")):
+        path = tmp_path / "evil-id.yaml"
+        path.write_text(text.replace(old, new, 1), encoding="utf-8")
+        assert main(["report", str(path), "-o", str(tmp_path / "r.html")]) == 2
+        assert "error" in capsys.readouterr().err
+    assert not (tmp_path / "r.html").exists()
+
+
 def test_report_command_exit_codes(tmp_path: Path, shared_checks: None,
                                    capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "r.html"
