@@ -62,7 +62,8 @@ def _closed_loop_location(table: Table, prop: str, outcome: Any,
 def closed_loop_results(table: Table, rules: str | None = None, *,
                         budget: int = SEARCH_BUDGET, seed: int = 0,
                         space: str = SEARCH_SPACE,
-                        on_eval: Callable[[Any], None] | None = None) -> list[Result]:
+                        on_eval: Callable[[Any], None] | None = None,
+                        controller: Callable[[Table], Any] | None = None) -> list[Result]:
     """A short closed-loop counterexample search for ``baliza verify``.
 
     ``verify.closedloop.search.search`` by the ``hypothesis`` method with ``seed``, at most
@@ -80,8 +81,8 @@ def closed_loop_results(table: Table, rules: str | None = None, *,
     * ``budget`` 0 disables the search (no results).
 
     ``on_eval`` is called with every simulation the search runs (a
-    :class:`verify.closedloop.search.Evaluation`; ``baliza report`` keeps their
-    scenarios for its coverage).
+    :class:`verify.closedloop.search.Evaluation`) and ``controller`` builds the
+    engine of each (``baliza report`` records their ticks for its coverage).
     """
     if budget <= 0:
         return []
@@ -97,7 +98,7 @@ def closed_loop_results(table: Table, rules: str | None = None, *,
                        Location.of(table.loc), f"closed-loop search not run: {exc}",
                        severity="info", seconds=time.perf_counter() - t0)]
     res = search(table, name, sp, method="hypothesis", budget=budget, seed=seed,
-                 shrink_budget=budget, on_eval=on_eval)
+                 shrink_budget=budget, on_eval=on_eval, controller=controller)
     details = {"method": res.method, "seed": seed, "budget": budget, "space": sp.preset,
                "simulations": res.examples, "search_simulations": res.search_examples,
                "shrink_simulations": res.shrink_examples, "stopped_by": res.stopped_by}
@@ -158,11 +159,12 @@ def run_checks(table: Table, options: Options | None = None, *, geometry: bool =
                closed_loop: bool = False, rules: str | None = None,
                search_budget: int = SEARCH_BUDGET, search_seed: int = 0,
                strict: bool = False,
-               on_eval: Callable[[Any], None] | None = None) -> Report:
+               on_eval: Callable[[Any], None] | None = None,
+               controller: Callable[[Table], Any] | None = None) -> Report:
     """Every check of ``table`` (:func:`check_results`); ``geometry``/``closed_loop``
     add those families (``rules``, ``search_budget``, ``search_seed``: see
     :func:`closed_loop_results`; ``strict``: warnings decide the verdict too;
-    ``on_eval``: called with every simulation of the search)."""
+    ``on_eval``, ``controller``: see :func:`closed_loop_results`)."""
     t0 = time.perf_counter()
     opts = options or Options()
     results = check_results(table, opts)
@@ -170,5 +172,5 @@ def run_checks(table: Table, options: Options | None = None, *, geometry: bool =
         results += geometry_hook(table, options=opts)
     if closed_loop:
         results += closed_loop_results(table, rules, budget=search_budget, seed=search_seed,
-                                       on_eval=on_eval)
+                                       on_eval=on_eval, controller=controller)
     return Report(table.id, table.file, results, time.perf_counter() - t0, strict=strict)

@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from baliza.fsm.engine import TableController
 from baliza.rules.model import Table
 from baliza.sim import Outcome
 from baliza.verify.closedloop.properties import PROPERTIES, Judgement, PropertyJudge, Violation
@@ -243,7 +244,8 @@ class Runner:
     def __init__(self, table: Table, rules: str, space: SearchSpace,
                  properties: Sequence[str], *, budget: int | None, time_s: float | None,
                  shrink_budget: int, judge: PropertyJudge, dt: float, t_max: float,
-                 on_eval: Callable[[Evaluation], None] | None = None) -> None:
+                 on_eval: Callable[[Evaluation], None] | None = None,
+                 controller: Callable[[Table], TableController] | None = None) -> None:
         self.table, self.rules, self.space = table, rules, space
         self.properties = tuple(properties)
         self.budget, self.time_s, self.shrink_budget = budget, time_s, shrink_budget
@@ -254,6 +256,7 @@ class Runner:
         self.stopped_by = "exhausted"
         self.first: Evaluation | None = None
         self.on_eval = on_eval
+        self.controller = controller
         self.outcomes: dict[str, int] = {}
         self.interrupted = 0
         self.t0 = time.perf_counter()
@@ -285,7 +288,9 @@ class Runner:
             return hit
         self._check_limits()
         started = time.perf_counter()
-        outcome = simulate(self.table, sc, record=False, deadline=self.deadline)
+        engine = None if self.controller is None else self.controller(self.table)
+        outcome = simulate(self.table, sc, record=False, deadline=self.deadline,
+                           controller=engine)
         seconds = time.perf_counter() - started
         if outcome.kind == "stopped":  # the time limit passed inside the simulation
             self.interrupted += 1
@@ -475,6 +480,7 @@ def search(
     dt: float = 0.02,
     t_max: float = 120.0,
     on_eval: Callable[[Evaluation], None] | None = None,
+    controller: Callable[[Table], TableController] | None = None,
 ) -> SearchResult:
     """Search ``space`` for a run of ``table`` violating one of ``properties``.
 
@@ -504,6 +510,10 @@ def search(
         Simulator step and time limit [s] (the replay command carries them).
     on_eval : callable, optional
         Called with every new :class:`Evaluation` (progress, benchmarks).
+    controller : callable, optional
+        Builds the reference engine of each simulation (default
+        ``TableController(table, record=False)``); ``baliza report`` passes one that
+        records the ticks for its coverage.
 
     Returns
     -------
@@ -513,7 +523,7 @@ def search(
     judge = PropertyJudge(table, refusal_margin)
     runner = Runner(table, rules, space, properties, budget=budget, time_s=time_s,
                     shrink_budget=shrink_budget, judge=judge, dt=dt, t_max=t_max,
-                    on_eval=on_eval)
+                    on_eval=on_eval, controller=controller)
     best = _run_method(runner, method, seed, db)
     cex = None if best is None else _counterexample(runner, best)
     stopped = runner.stopped_by if cex is None else "found"

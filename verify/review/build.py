@@ -4,15 +4,14 @@
 :func:`baliza.verify.review.html.to_html` turns into one HTML document. It runs
 
 1. :func:`verify.checks.run_checks` exactly as ``baliza verify`` does (the same
-   options, the same verdict and exit code), keeping the scenario of every
-   simulation of its closed-loop search;
-2. those simulations again through a recording reference engine, for the
-   coverage (:mod:`.coverage`);
-3. every closed-loop counterexample once more with the simulator's trace, for
+   options, the same verdict and exit code), its closed-loop search run by a
+   reference engine that records its ticks, which :mod:`.coverage` counts, and
+   the scenario of every simulation kept;
+2. every closed-loop counterexample once more with the simulator's trace, for
    its trajectory and sensor figures (:mod:`baliza.sim.plot`);
-4. a coarse (d, p) sweep by the batch kernel, observed for the coverage, drawn
+3. a coarse (d, p) sweep by the batch kernel, observed for the coverage, drawn
    as the map of :func:`verify.sweep.plot.plot_map` with the verifier's boundary;
-5. the state diagram (:func:`fsm.diagram_svg.to_svg`) and the traceability
+4. the state diagram (:func:`fsm.diagram_svg.to_svg`) and the traceability
    matrix (:mod:`.trace`).
 """
 
@@ -30,6 +29,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from baliza.fsm.engine import TableController
 from baliza.rules.model import Table
 from baliza.verify.budget import SEARCH_BUDGET
 from baliza.verify.results import Report, Verdict
@@ -247,10 +247,22 @@ def build_review(table: Table, rules: str, options: Options, *,
     t0 = time.perf_counter()
     raw = Path(table.file).read_bytes()
     source = raw.decode("utf-8", errors="replace")
+    probe = GuardProbe(table)
     evaluations: list[Any] = []
+    engines: list[TableController] = []
+
+    def engine(t: Table) -> TableController:
+        engines.append(TableController(t, record=True))
+        return engines[-1]
+
+    def seen(ev: Any) -> None:  # the last engine built ran this simulation
+        evaluations.append(ev)
+        probe.observe_steps("search", engines[-1].trace)
+        engines.clear()
+
     report = run_checks(table, options, geometry=True, closed_loop=search_budget > 0,
                         rules=rules, search_budget=search_budget, search_seed=search_seed,
-                        strict=strict, on_eval=evaluations.append)
+                        strict=strict, on_eval=seen, controller=engine)
     settings: dict[str, Any] = {
         "depth": options.depth, "induction": options.induction, "rlimit": options.rlimit,
         "timeout": options.timeout, "search_budget": search_budget,
@@ -258,12 +270,10 @@ def build_review(table: Table, rules: str, options: Options, *,
         "max_step": options.max_step, "no_missing": not options.missing,
         "odometer": options.odometer, "strict": strict,
     }
-    probe = GuardProbe(table)
     commands: dict[str, str] = {}
     replays: dict[str, str] = {}
     verify_cmd = _verify_command(rules, settings)
     with tempfile.TemporaryDirectory(prefix="baliza-report-") as tmp:
-        _search_coverage(table, probe, evaluations)
         figures = _closed_loop_figures(table, rules, report, evaluations, Path(tmp), replays)
         sweep_map, sweep = None, None
         if sweep_cells is not None and min(sweep_cells) > 0:
@@ -293,17 +303,6 @@ def build_review(table: Table, rules: str, options: Options, *,
         figures=figures, sweep_map=sweep_map, sweep=sweep, coverage=probe.coverage,
         steps=matrix(table, lines, report.results), diagram=to_svg(table),
         commands=commands, replays=replays, seconds=time.perf_counter() - t0)
-
-
-def _search_coverage(table: Table, probe: GuardProbe, evaluations: Sequence[Any]) -> None:
-    """Run every simulation of the search again through a recording reference engine."""
-    from baliza.fsm.engine import TableController
-    from baliza.verify.closedloop.world import simulate
-
-    for ev in evaluations:
-        controller = TableController(table, record=True)
-        simulate(table, ev.scenario, record=False, controller=controller)
-        probe.observe_steps("search", controller.trace)
 
 
 def _closed_loop_figures(table: Table, rules: str, report: Report,

@@ -545,7 +545,7 @@ def _coverage(review: Review) -> str:
     return (
         '<section id="coverage" aria-labelledby="h-coverage"><h2 id="h-coverage">Coverage</h2>'
         f"<p>What the simulations exercised ({esc(runs)}): the closed-loop search of the "
-        "checks, run again through a recording reference engine, and the coarse sweep, watched "
+        "checks, run by a reference engine that records its ticks, and the coarse sweep, watched "
         "tick by tick in the batch kernel. A comparison's outcome is counted on the ticks where "
         "its guard was tried (the machine in the source state, no transition of higher priority "
         "fired, every input read had a reading), each comparison evaluated on its own. What no "
