@@ -33,7 +33,7 @@ EXIT_INTERNAL = 4
 #: modules that contribute sub-commands, in help order
 COMMAND_MODULES: tuple[str, ...] = tuple(f"baliza.commands.{name}" for name in (
     "validate", "schema", "tables", "diagram",
-    "check", "verify",
+    "check", "verify", "diff",
     "sim", "manual", "drive",
     "search", "sweep",
 ))

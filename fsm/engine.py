@@ -201,6 +201,19 @@ class TableController:
         self._tick = 0
         self.trace = []
 
+    def restore(self, state: str, registers: Mapping[str, float]) -> None:
+        """Put the machine in ``state`` with ``registers`` (a configuration in the middle
+        of a run, e.g. the start of a witness of a single tick); registers not named
+        keep their initial values [mm, rad]."""
+        if state not in {s.name for s in self.table.states}:
+            raise ValueError(f"no state '{state}' in table {self.table.id}")
+        unknown = set(registers) - set(self._registers)
+        if unknown:
+            raise ValueError(f"no register {', '.join(sorted(unknown))} in table {self.table.id}")
+        self.reset()
+        self._machine.set_state(state, model=self._model)
+        self._registers.update({k: float(v) for k, v in registers.items()})
+
     def step(self, readings: Mapping[str, float], t: float = 0.0) -> StepResult:
         """One tick: choose and fire at most one transition, then compute the outputs.
 

@@ -128,6 +128,14 @@ def check_results(table: Table, options: Options | None = None) -> list[Result]:
     """The results of ``baliza check``: structure, then the z3 analysis (reachability,
     invariants, guards, vacuity, partial operations, output ranges) in a z3 context
     of its own, so that the verdicts do not depend on what ran before in the process."""
+    return check_analysis(table, options)[0]
+
+
+def check_analysis(table: Table, options: Options | None = None
+                   ) -> tuple[list[Result], Analysis]:
+    """:func:`check_results` and the :class:`~verify.solver.analysis.Analysis` they were
+    computed from (its proved properties over-approximate the reachable
+    configurations; ``baliza diff`` builds on them)."""
     from baliza.verify.solver.guards import guard_results, vacuity_results
     from baliza.verify.solver.liveness import deadlock_results
     from baliza.verify.solver.outputs import output_range_results
@@ -145,7 +153,7 @@ def check_results(table: Table, options: Options | None = None) -> list[Result]:
     results += output_range_results(table, an)
     # last: its queries must not change the term numbering the checks above saw
     results += deadlock_results(table, an, {r.id: r for r in results})
-    return results
+    return results, an
 
 
 def run_checks(table: Table, options: Options | None = None, *, geometry: bool = False,

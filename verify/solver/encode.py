@@ -64,7 +64,7 @@ are about the reals, witnesses are confirmed in floats.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any
@@ -166,6 +166,24 @@ class Ctx(LemmaTrig, ExactTrig):
     def __post_init__(self) -> None:
         #: the float constants of the table (the exact mode's values of names)
         self.constants: Mapping[str, float] = self.table.constants
+
+    def share(self, other: Ctx, constants: Iterable[str] = ()) -> None:
+        """Translate in one query with ``other`` (another table's translator in the
+        same z3 context): reuse its ``pi``, its transcendental applications (one
+        variable for the same application, and the consistency and monotonicity
+        lemmas between the applications of both) and its terms of the named
+        ``constants``, which the caller has found defined alike in both tables.
+
+        Every lemma is a fact about the real functions, so sharing never excludes
+        a behaviour of either table; it only lets z3 see that ``atan(l / R)`` of
+        one table is ``atan(l / R)`` of the other.
+        """
+        if other.z3ctx is not self.z3ctx:
+            raise ValueError("shared translators must use the same z3 context")
+        self._pi = other.pi
+        self._apps = other._apps
+        for name in constants:
+            self._consts[name] = other.const(name)
 
     # -- names -------------------------------------------------------------------
 
