@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -547,7 +547,12 @@ def reachability(o: Side, n: Side, p: Pairing, options: Options, loc: Local,
     targets = [(sr.state, sr.kind, sr.item) for sr in loc.states
                if not (sr.verdict is Verdict.PROVED and ranges_ok)]
     mismatch = initial_mismatch(old, new, p)
-    covered, why, depth = _bmc(o, n, p, options, targets, generic=bool(mismatch))
+    covered: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    why, depth = "", options.depth
+    if analyses is not None and targets:
+        covered = _from_witnesses(o, n, p, options, loc, analyses, targets)
+    if not covered:
+        covered, why, depth = _bmc(o, n, p, options, targets, generic=bool(mismatch))
     for sr in loc.states:
         proved = sr.verdict is Verdict.PROVED and ranges_ok
         if not proved and loc.facts is not None and (sr.state, sr.kind, sr.item) not in covered:
@@ -611,6 +616,82 @@ def reachability(o: Side, n: Side, p: Pairing, options: Options, loc: Local,
                          f"reached ({', '.join(open_[:4])}{', ...' if len(open_) > 4 else ''})"
                          + (f"; {why}" if why else ""), depth)
     return states, out, eq
+
+
+def _from_witnesses(o: Side, n: Side, p: Pairing, options: Options, loc: Local,
+                    analyses: tuple[Analysis, Analysis], targets: list[tuple[str, str, str]]
+                    ) -> dict[tuple[str, str, str], list[dict[str, Any]]]:
+    """Reachable differences from the replayed traces of both analyses: every prefix
+    of such a trace on which both tables run in lockstep to a target state gives
+    concrete registers; z3 is asked for the inputs of one more tick that make the
+    tables differ there (the registers fixed, so the question is about one tick's
+    readings only), and the whole trace is replayed from the initial states."""
+    P, s, pr = loc.product, loc.solver, loc.tick
+    want: dict[str, list[tuple[str, str]]] = {}
+    for state, kind, item in targets:
+        want.setdefault(state, []).append((kind, item))
+    covered: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    tried: set[tuple[str, tuple[tuple[str, float], ...]]] = set()
+    traces = [w for an in analyses for w in an.witnesses]
+    for rows in traces:
+        ins: list[dict[str, float | None]] = [
+            {k: (None if isinstance(v, float) and math.isnan(v) else v)
+             for k, v in r["inputs"].items()} for r in rows]
+        lock, j, _ = trace(o.table, n.table, p, ins)
+        upto = len(lock) if j is None else j
+        for at in range(upto + 1):
+            if at == 0:
+                state = o.table.initial.name
+                ra, rb = o.table.initial_registers, n.table.initial_registers
+            else:
+                last = lock[at - 1]
+                if last["old"]["error"] is not None:
+                    break
+                state, ra, rb = last["old"]["state"], last["old"]["registers"], \
+                    last["new"]["registers"]
+            if state not in want or p.new_state(state) is None:
+                continue
+            key = (state, tuple(sorted({**ra, **{f"n.{k}": v for k, v in rb.items()}}.items())))
+            if key in tried:
+                continue
+            tried.add(key)
+            fix = [v == rational(float(ra[r]), P.z3ctx) for r, v in pr.pre[0].regs.items()] + \
+                [v == rational(float(rb[r]), P.z3ctx) for r, v in pr.pre[1].regs.items()
+                 if r not in P.shared]
+            for kind, item in want[state]:
+                if (state, kind, item) in covered:
+                    continue
+                r, _ = timed_check(s, options, P.at(pr.pre, state), pr.question(kind, item),
+                                   *fix)
+                if r != z3.sat:
+                    continue
+                x = P.inputs_of(s.model(), pr.x)
+                for cand in [x, *_nudges(o.table, n.table, x)]:
+                    got, jj, kinds = trace(o.table, n.table, p, ins[:at] + [cand])
+                    if jj == at and (kind, item) in kinds:
+                        for kd, it in kinds:
+                            if (kd, it) in want[state]:
+                                covered.setdefault((state, kd, it), got)
+                        break
+    return covered
+
+
+def _nudges(old: Table, new: Table, x: Mapping[str, float | None]
+            ) -> Iterator[dict[str, float | None]]:
+    """Copies of the readings ``x`` with one reading moved by a relative epsilon
+    (:data:`NUDGES`, both signs; kept within the declared ranges)."""
+    doms: dict[str, tuple[float, float]] = {}
+    for t in (old, new):
+        for i in t.inputs:
+            lo, hi = doms.get(i.name, (i.lo, i.hi))
+            doms[i.name] = (min(lo, i.lo), max(hi, i.hi))
+    for eps in NUDGES:
+        for name, v in x.items():
+            if v is None:
+                continue
+            for sign in (1.0, -1.0):
+                lo, hi = doms[name]
+                yield {**x, name: min(hi, max(lo, v + sign * eps * max(1.0, abs(v))))}
 
 
 def _with(d: Difference, reach: str, msg: str, rows: Sequence[Mapping[str, Any]] | None
@@ -711,21 +792,9 @@ def _confirm_trace(old: Table, new: Table, p: Pairing, ins: list[dict[str, float
     got = [r["old"]["state"] for r in rows]
     at = next((i for i, (a, b) in enumerate(zip(got, pred, strict=False))
                if a != names[b]), len(ins) - 1)
-    doms: dict[str, tuple[float, float]] = {}
-    for t in (old, new):
-        for i in t.inputs:
-            lo, hi = doms.get(i.name, (i.lo, i.hi))
-            doms[i.name] = (min(lo, i.lo), max(hi, i.hi))
-    for eps in NUDGES:
-        for name, v in ins[at].items():
-            if v is None:
-                continue
-            for sign in (1.0, -1.0):
-                cand = [dict(x) for x in ins]
-                lo, hi = doms[name]
-                cand[at][name] = min(hi, max(lo, v + sign * eps * max(1.0, abs(v))))
-                rows, j, kinds = trace(old, new, p, cand)
-                if j is not None:
-                    return rows, j, kinds
+    for x in _nudges(old, new, ins[at]):
+        rows, j, kinds = trace(old, new, p, [*ins[:at], x, *ins[at + 1:]])
+        if j is not None:
+            return rows, j, kinds
     return None
 
