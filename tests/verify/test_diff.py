@@ -152,6 +152,23 @@ def test_a_reformatted_copy_is_proved_equal(tmp_path: Path) -> None:
     assert r.exit_code == 0, to_text(r)
 
 
+def test_renamed_and_moved_rules_are_paired_and_proved_equal() -> None:
+    """A transition renamed, a state renamed and two disjoint transitions swapped:
+    reported as renamed and moved, and the behaviour is proved the same."""
+    text = PAPER.read_text(encoding="utf-8")
+    go = text[text.index("  - id: S3.go\n"):text.index("  - id: S3.refuse\n")]
+    refuse = text[text.index("  - id: S3.refuse\n"):text.index("  - id: S3.at-M\n")]
+    new = text.replace(go + refuse, refuse + go.replace("id: S3.go", "id: S3.start"))
+    new = new.replace("start: S3.go", "start: S3.start").replace("CENTRE", "CENTER")
+    r = _diff("paper", _side_of_text(new, "<renamed>"))
+    what = {(c.section, c.name, c.what) for c in r.changes}
+    assert ("transitions", "S3.go", "renamed") in what
+    assert ("states", "CENTRE", "renamed") in what
+    assert ("transitions", "S3.refuse", "moved") in what
+    assert ("transitions", "S3.start", "moved") in what
+    assert not r.differences and r.exit_code == 0, to_text(r)
+
+
 # ------------------------------------------------------------------ paper -> corrected
 @pytest.fixture(scope="module")
 def corrected(tmp_path_factory: pytest.TempPathFactory) -> tuple[DiffReport, Path]:

@@ -105,6 +105,15 @@ def plot_difference(cl: ClosedLoopDiff, path: str | os.PathLike[str], old_name: 
     index = {(d, p): (i, j) for i, d in enumerate(cl.d_values) for j, p in enumerate(cl.p_values)}
     palette = ["#e0e0e0", "#d73027", "#4575b4", "#1a9850", "#fdae61", "#7b3294", "#66c2a5",
                "#f46d43", "#abd9e9", "#542788", "#fee08b"]
+    # a change is coloured by what NEW does there (green parked, blue refused, red collision)
+    by_new = {"parked-ok": "#1a9850", "parked-short": "#a6d96a", "refused": "#4575b4",
+              "collision": "#d73027", "timeout": "#fdae61", "error": "#7b3294"}
+    colours = [palette[0]]
+    for ch in cl.changes:
+        c = by_new.get(ch.new, "")
+        colours.append(c if c and c not in colours else
+                       next((x for x in palette[1:] if x not in colours), palette[-1]))
+    palette = colours + palette[len(colours):]
     for k, ch in enumerate(cl.changes):
         for cell in ch.cells:
             i, j = index[cell]

@@ -11,6 +11,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from baliza.verify.diff.behaviour import describe
 from baliza.verify.diff.model import (
     REACHABLE,
     UNREACHABLE,
@@ -248,19 +249,23 @@ def to_text(r: DiffReport, verbose: bool = False, ascii_only: bool = False) -> s
                            for x in diff)
         lines.append(f"  {bad} {name}: differs in {labels}; the same in {len(same)} other "
                      "kind(s) (proved)")
-        shown: set[tuple[str, str]] = set()
-        for d in r.differences:
-            if d.state != state:
-                continue
+        mine = [d for d in r.differences if d.state == state]
+        # the first difference of each kind (a reachable one if there is), unless verbose
+        firsts: dict[tuple[str, str], Difference] = {}
+        for d in mine:
+            k = (d.kind, d.item)
+            if k not in firsts or (d.reach == REACHABLE and firsts[k].reach != REACHABLE):
+                firsts[k] = d
+        for d in mine if verbose else list(firsts.values()):
             mark = bad if d.verdict is Verdict.VIOLATED else unk
-            lines.append(f"      {mark} {d.message.split(': ', 1)[-1]}")
+            more = sum((x.kind, x.item) == (d.kind, d.item) for x in mine) - 1
+            extra = f" (+{more} more, -v lists them)" if more and not verbose else ""
+            lines.append(f"      {mark} {d.message.split(': ', 1)[-1]}{extra}")
             lines.append(f"          NEW {_where(d.new_loc)}   OLD {_where(d.old_loc)}"
                          f"   [{_reach_tag(d)}]")
             if verbose:
                 lines.append(f"          {d.reach_message}")
-            if verbose or (d.kind, d.item) not in shown:
-                lines += _witness_lines(d, "          ")
-                shown.add((d.kind, d.item))
+            lines += _witness_lines(d, "          ")
             if verbose and d.trace:
                 lines += _trace_lines(d.trace, "            ")
     lines.append("")
@@ -272,15 +277,17 @@ def to_text(r: DiffReport, verbose: bool = False, ascii_only: bool = False) -> s
     first = [d for d in r.differences if d.reach == REACHABLE and d.trace]
     if first:
         d = min(first, key=lambda x: len(x.trace or ()))
-        lines.append(f"  first divergence: {d.message}")
+        last = (d.trace or [{}])[-1]
+        lines.append(f"  first divergence, in {last['old']['source']}: "
+                     f"{describe(d.kind, d.item, last['old'], last['new'])}")
         lines += _trace_lines(d.trace or (), "    ")
     lines.append("")
     if r.verdicts is not None:
         lines.append(f"Verdicts of baliza check: {len(r.verdicts)} changed")
         for v in r.verdicts:
+            at = f"NEW {_where(v.new_loc)}" if v.new_loc else f"OLD {_where(v.old_loc)}"
             lines.append(f"  {v.id}: {v.old or 'absent'} {arrow} {v.new or 'absent'} "
-                         f"({v.severity})")
-            lines.append(f"      NEW {_where(v.new_loc)}   OLD {_where(v.old_loc)}")
+                         f"({v.severity}; {at})")
         lines.append("")
     cl = r.closed_loop
     if cl is not None:
