@@ -426,3 +426,29 @@ def test_cli_git_revisions(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     assert main(["diff", "HEAD:t.yaml", "paper"]) == 2
     assert re.search(r"HEAD:t\.yaml:\d+:\d+: error: .*Rmin", capsys.readouterr().err)
     assert main(["diff", "-x:t.yaml", "paper"]) == 2
+
+
+def test_another_initial_state_diverges_on_the_first_tick() -> None:
+    text = PAPER.read_text(encoding="utf-8")
+    new = text.replace("    initial: true\n", "", 1).replace(
+        "  MEASURE:\n", "  MEASURE:\n    initial: true\n", 1)
+    r = _diff("paper", _side_of_text(new, "<initial>"), verdicts=False)
+    assert {(c.name, c.what) for c in r.changes} == {("SEARCH.initial", "changed"),
+                                                       ("MEASURE.initial", "changed")}
+    assert r.exit_code == 1 and r.equivalence.verdict is Verdict.VIOLATED
+    first = next(d for d in r.differences if d.reach == REACHABLE)
+    assert first.trace is not None and len(first.trace) == 1
+    assert "SEARCH (OLD) / MEASURE (NEW)" in to_text(r)
+
+
+def test_cli_closed_loop_grid_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                       memo_checks: None) -> None:
+    plot = tmp_path / "map.png"
+    code = main(["diff", "paper", str(DATA / "defects" / "no_rmin_check.yaml"),
+                 "--rlimit", str(RLIMIT), "--closed-loop", "--d", "39:90:2",
+                 "--p", "690:760:3", "--plot", str(plot), "--ascii"])
+    out = capsys.readouterr().out
+    assert code == 1 and plot.is_file()
+    assert "Closed loop (2 d x 3 p = 6 cells" in out
+    assert "refused -> collision" in out and "baliza sim" in out
+    assert "-- verdict: DIFFERENT (exit 1)" in out

@@ -286,7 +286,7 @@ def _locs(o: Side, n: Side, p: Pairing, state: str, kind: str, item: str,
     ca = old.transition(back[tb.id]) if tb is not None and tb.id in back else None
     cb = new.transition(p.transitions[ta.id]) if ta is not None and ta.id in p.transitions \
         else None
-    ns = new.state(p.states[state])
+    ns = new.state(p.states.get(state) or b.get("source") or new.initial.name)
     os_ = old.state(state)
     if kind == "error":
         return (element_loc(old, a.get("element")) or loc_of(os_.loc),
@@ -331,7 +331,7 @@ def _does(row: Mapping[str, Any]) -> str:
 def describe(kind: str, item: str, a: Mapping[str, Any], b: Mapping[str, Any]) -> str:
     """One line: what each table does differently."""
     if kind == "register" and not a.get("error") and not b.get("error"):
-        return (f"register {item}: OLD sets {_fmt(a['registers'][item])}, NEW "
+        return (f"register {item} after the tick: OLD {_fmt(a['registers'][item])}, NEW "
                 f"{_fmt(b['registers'][item])} (OLD {_does(a)}, NEW {_does(b)})")
     if kind == "output" and not a.get("error") and not b.get("error"):
         unit = "mm/s" if item == "speed" else "rad"
@@ -589,7 +589,7 @@ def reachability(o: Side, n: Side, p: Pairing, options: Options, loc: Local,
             state, kind, item = key
             lo, ln = _locs(o, n, p, state, kind, item, last["old"], last["new"])
             out.append(Difference(f"{state}.{kind}" + (f".{item}" if item else "") + ".trace",
-                                  state, p.states[state], kind, item, Verdict.VIOLATED,
+                                  state, last["new"]["source"], kind, item, Verdict.VIOLATED,
                                   f"in {state}: " + describe(kind, item, last["old"],
                                                               last["new"]),
                                   None, lo, ln, last["old"]["transition"],

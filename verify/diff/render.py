@@ -278,7 +278,9 @@ def to_text(r: DiffReport, verbose: bool = False, ascii_only: bool = False) -> s
     if first:
         d = min(first, key=lambda x: len(x.trace or ()))
         last = (d.trace or [{}])[-1]
-        lines.append(f"  first divergence, in {last['old']['source']}: "
+        where = last["old"]["source"] if last["old"]["source"] == last["new"]["source"] else \
+            f"{last['old']['source']} (OLD) / {last['new']['source']} (NEW)"
+        lines.append(f"  first divergence, in {where}: "
                      f"{describe(d.kind, d.item, last['old'], last['new'])}")
         lines += _trace_lines(d.trace or (), "    ")
     lines.append("")
