@@ -418,6 +418,15 @@ def test_cli_git_revisions(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     hit = next(d for d in doc["differences"] if d["state"] == "ARC2" and d["kind"] == "fires")
     assert hit["old_location"]["file"] == "HEAD:t.yaml"
     assert hit["new_location"] == {"file": "t.yaml", "line": 147, "column": 11}
+    out = tmp_path / "diff.sarif"
+    assert main(["diff", "HEAD:t.yaml", "t.yaml", "--no-verdicts", "--rlimit", str(RLIMIT),
+                 "--format", "sarif", "-o", str(out)]) == 1
+    res = json.loads(out.read_text("utf-8"))["runs"][0]["results"]
+    beh = next(x for x in res if x["ruleId"] == "diff.behaviour.fires")
+    assert beh["locations"][0]["physicalLocation"]["artifactLocation"]["uri"] == "t.yaml"
+    rel = beh["relatedLocations"][0]
+    assert rel["physicalLocation"]["artifactLocation"]["uri"] == "t.yaml"
+    assert rel["properties"] == {"revision": "HEAD"}
     # errors: a revision that does not exist, a bad table at a revision
     assert main(["diff", "HEAD~5:t.yaml", "t.yaml"]) == 2
     assert "git show HEAD~5:t.yaml failed" in capsys.readouterr().err

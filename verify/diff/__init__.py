@@ -91,7 +91,8 @@ def diff_tables(old: Side, new: Side, options: Options | None = None, *,
     vchanges = None
     if verdicts or reachable:
         ra, aa = checked(old.table, opts, checker)
-        rb, ab = checked(new.table, opts, checker)
+        # the same text is the same table: its analysis serves both sides
+        rb, ab = (ra, aa) if new.text == old.text else checked(new.table, opts, checker)
         analyses = (aa, ab)
         if verdicts:
             vchanges = verdict_changes(ra, rb)
