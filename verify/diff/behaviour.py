@@ -543,24 +543,32 @@ def reachability(o: Side, n: Side, p: Pairing, options: Options, loc: Local,
     ranges_ok = analyses is not None and _ranges_hold(old, analyses[0]) and \
         _ranges_hold(new, analyses[1])
     states: list[StateResult] = []
-    # first the lockstep search (a replayed divergence needs no proof of unreachability)
+    # every local question not proved over ranges that are invariants
     targets = [(sr.state, sr.kind, sr.item) for sr in loc.states
                if not (sr.verdict is Verdict.PROVED and ranges_ok)]
     mismatch = initial_mismatch(old, new, p)
     covered: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     why, depth = "", options.depth
+    # 1. the replayed traces of the analyses (cheap: one symbolic tick each)
     if analyses is not None and targets:
         covered = _from_witnesses(o, n, p, options, loc, analyses, targets)
-    if not covered:
-        covered, why, depth = _bmc(o, n, p, options, targets, generic=bool(mismatch))
+    # 2. proved unreachable: unsat over the proved invariants of both tables
+    unreachable: set[tuple[str, str, str]] = set()
     for sr in loc.states:
+        key = (sr.state, sr.kind, sr.item)
         proved = sr.verdict is Verdict.PROVED and ranges_ok
-        if not proved and loc.facts is not None and (sr.state, sr.kind, sr.item) not in covered:
+        if not proved and loc.facts is not None and key not in covered:
             r, _ = timed_check(s, options, loc.facts, P.at(loc.tick.pre, sr.state),
                                loc.tick.question(sr.kind, sr.item))
             proved = r == z3.unsat
+        if proved:
+            unreachable.add(key)
         states.append(StateResult(sr.state, sr.new_state, sr.kind, sr.item, sr.verdict,
                                   sr.message, proved, sr.seconds))
+    # 3. the lockstep search, for what is neither reached nor excluded
+    rest = [t for t in targets if t not in unreachable and t not in covered]
+    if not covered and (rest or mismatch):
+        covered, why, depth = _bmc(o, n, p, options, rest, generic=bool(mismatch))
     by = {(x.state, x.kind, x.item): x for x in states}
     out: list[Difference] = []
     for d in loc.differences:
