@@ -19,6 +19,10 @@ Subpackages, each named for what it judges (what each may import is checked by
     its executors (local processes, Dask) and the outcome map.
 ``baliza.verify.report``
     The report formats: text, JSON (with its schema), SARIF 2.1.0, JUnit.
+``baliza.verify.diff``
+    Two tables against each other (``baliza diff``): changed declarations, per-state
+    behaviour by z3 with replayed witnesses, reachability, changed ``check``
+    verdicts, the closed-loop change map; its own report formats and JSON schema.
 
 Shared by all: :mod:`baliza.verify.results` (``Verdict``, ``Location``, ``Result``,
 ``Report``) and :mod:`baliza.verify.budget` (the deterministic solver budgets);
