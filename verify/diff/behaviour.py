@@ -468,11 +468,12 @@ def local(o: Side, n: Side, p: Pairing, options: Options, z3ctx: z3.Context,
                 base = f"{st.name}.{kind}" + (f".{item}" if item else "")
                 did = f"{base}.{tid_o or '-'}~{tid_n or '-'}"
                 if got is not None:
+                    did = f"{base}.{got[1]['transition'] or '-'}~{got[2]['transition'] or '-'}"
+                if did in seen:
+                    did = f"{did}#{sum(x.startswith(did) for x in seen) + 1}"
+                seen.add(did)
+                if got is not None:
                     pt, a, b = got
-                    did = f"{base}.{a['transition'] or '-'}~{b['transition'] or '-'}"
-                    if did in seen:
-                        did = f"{did}#{sum(x.startswith(did) for x in seen) + 1}"
-                    seen.add(did)
                     found += 1
                     lo, ln = _locs(o, n, p, st.name, kind, item, a, b)
                     witness = {**point, "inputs": pt["inputs"], "registers": pt["registers"],
