@@ -131,6 +131,11 @@ def _reformatted(text: str) -> str:
     # the invariants section before the transitions section
     inv = out[out.index("invariants:\n"):out.index("acceptance:\n")]
     out = out.replace(inv, "").replace("transitions:\n", inv + "transitions:\n", 1)
+    # the final state first among the states, SF1 last among the inputs
+    parked = out[out.index("  PARKED:\n"):out.index("invariants:\n")]
+    out = out.replace(parked, "").replace("states:\n", "states:\n" + parked, 1)
+    sf1 = out[out.index("  SF1: {"):out.index("  SF2: {")]
+    out = out.replace(sf1, "", 1).replace("  SR3: {", sf1 + "  SR3: {", 1)
     return "# reformatted\n" + out
 
 
