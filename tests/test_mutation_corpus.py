@@ -103,6 +103,17 @@ def test_check(case: tuple[str, Mutant], files: dict[int, Path],
             "--induction", "1", "--timeout", "10"], path, capsys, {0, 1, 2, 3})
 
 
+DIFF = _sample(2, 5)
+
+
+@pytest.mark.parametrize("case", DIFF, ids=_ids(DIFF))
+def test_diff(case: tuple[str, Mutant], files: dict[int, Path],
+              capsys: pytest.CaptureFixture[str]) -> None:
+    path = files[id(case[1])]
+    _judge(["diff", bundled_tables()[case[0]], str(path), "--format", "json", "--rlimit",
+            "300000", "--depth", "4", "--timeout", "10"], path, capsys, {0, 1, 2, 3})
+
+
 SIM = _sample(10, 3)
 
 
