@@ -466,3 +466,20 @@ def test_cli_closed_loop_grid_and_plot(tmp_path: Path, capsys: pytest.CaptureFix
     assert "Closed loop (2 d x 3 p = 6 cells" in out
     assert "refused -> collision" in out and "baliza sim" in out
     assert "-- verdict: DIFFERENT (exit 1)" in out
+
+
+def test_declarations_with_their_values_in_both() -> None:
+    text = PAPER.read_text(encoding="utf-8")
+    new = text.replace("  W: 260 ", "  W: 250 ", 1).replace(
+        "  SR3: {range: [20, 4000]", "  SR3: {range: [30, 4000]", 1).replace(
+        "  p: {init: 0, range: [0, 2000000]", "  p: {init: 0, range: [0, 3000000]", 1)
+    r = _diff("paper", _side_of_text(new, "<decl>"), verdicts=False, reachable=False)
+    got = {(c.section, c.name): (c.old, c.new) for c in r.changes}
+    assert got[("vehicle", "W")] == ("260 mm", "250 mm")
+    assert got[("params", "d_min")] == ("0.15 * W = 39", "0.15 * W = 37.5")
+    assert got[("derived", "p_min")][0].endswith("= 688.4389956")
+    assert got[("inputs", "SR3")] == ("[20, 4000] mm", "[30, 4000] mm")
+    assert got[("registers", "p")] == ("init 0, range [0, 2000000] mm",
+                                       "init 0, range [0, 3000000] mm")
+    assert ("derived", "R_min") not in got  # l / tan(theta_max) does not read W
+    assert any(d.verdict is Verdict.VIOLATED for d in r.differences)  # d_min + W moved
