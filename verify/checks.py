@@ -169,6 +169,14 @@ def check_results(table: Table, options: Options | None = None,
     the process; then :func:`baliza.verify.blame.blame` (related locations, causes).
 
     ``timing``, when given, receives the wall time of each phase [s], in order."""
+    return check_analysis(table, options, timing)[0]
+
+
+def check_analysis(table: Table, options: Options | None = None,
+                   timing: dict[str, float] | None = None) -> tuple[list[Result], Analysis]:
+    """:func:`check_results` and the :class:`~verify.solver.analysis.Analysis` they were
+    computed from (its proved properties over-approximate the reachable
+    configurations; ``baliza diff`` builds on them)."""
     from baliza.verify.blame import blame
     from baliza.verify.solver.guards import guard_results, vacuity_results
     from baliza.verify.solver.liveness import liveness_results
@@ -210,7 +218,7 @@ def check_results(table: Table, options: Options | None = None,
     # last: its queries must not change the term numbering the checks above saw
     results += liveness_results(table, an, {r.id: r for r in results})
     lap("liveness")
-    return blame(table, results)
+    return blame(table, results), an
 
 
 def run_checks(table: Table, options: Options | None = None, *, geometry: bool = False,
