@@ -41,8 +41,9 @@ def add_parser(sub: Any) -> None:
                    "0 = unlimited)")
     p.add_argument("--timeout", type=float, default=DEFAULT_BACKSTOP, metavar="S",
                    help="wall-clock backstop of one solver query [s]")
-    p.add_argument("--max-step", action="store_true",
-                   help="assume inputs change by at most their max_step per tick")
+    p.add_argument("--max-step", action=argparse.BooleanOptionalAction, default=True,
+                   help="assume every input changes by at most its declared max_step per "
+                   "tick, as baliza check does (default: on; --no-max-step allows any jump)")
     p.add_argument("--odometer", metavar="INPUT",
                    help="assume INPUT moves with the sign of the commanded speed")
     p.add_argument("--no-missing", action="store_true",
