@@ -88,7 +88,7 @@ def checked_options(args: argparse.Namespace,
 
 
 def run_checks_command(args: argparse.Namespace) -> int:
-    from baliza.main import UsageError
+    from baliza.commands import _options as opt
     from baliza.verify.checks import run_checks
     from baliza.verify.progress import Progress, showing
     from baliza.verify.report import render
@@ -110,12 +110,5 @@ def run_checks_command(args: argparse.Namespace) -> int:
         kw = {"verbose": args.verbose, "ascii_only": ascii_only or bool(args.output and
                                                                        args.ascii)}
     text = render(report, args.format, **kw)
-    if args.output:
-        try:
-            with open(args.output, "w", encoding="utf-8") as fh:
-                fh.write(text)
-        except OSError as exc:
-            raise UsageError(f"cannot write {args.output}: {exc}") from None
-    else:
-        sys.stdout.write(text)
+    opt.write_report(text, args.output)
     return report.exit_code

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from pathlib import Path
 
 from baliza.main import UsageError
@@ -92,3 +93,16 @@ def plot_file(name: str, path: str | None) -> None:
         raise UsageError(f"--{name.replace('_', '-')}: {path} must end in "
                          f"{', '.join(PLOT_SUFFIXES)}")
     output_file(name, path)
+
+
+def write_report(text: str, path: str | None) -> None:
+    """Write ``text`` to ``path`` (UTF-8), or to stdout when ``path`` is ``None``;
+    a file that cannot be written is a :class:`UsageError` (exit 2)."""
+    if not path:
+        sys.stdout.write(text)
+        return
+    try:
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    except OSError as exc:
+        raise UsageError(f"cannot write {path}: {exc}") from None

@@ -137,12 +137,5 @@ def cmd_diff(args: argparse.Namespace) -> int:
             ascii_only = True
     text = render(report, args.format, verbose=args.verbose, ascii_only=ascii_only,
                   old_path=old.path if old.revision else None)
-    if args.output:
-        try:
-            with open(args.output, "w", encoding="utf-8") as fh:
-                fh.write(text)
-        except OSError as exc:
-            raise UsageError(f"cannot write {args.output}: {exc}") from None
-    else:
-        sys.stdout.write(text)
+    opt.write_report(text, args.output)
     return report.exit_code

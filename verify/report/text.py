@@ -31,7 +31,7 @@ def _mark(r: Result, ascii_only: bool) -> tuple[str, str]:
     return (_ASCII if ascii_only else _SYMBOLS)[r.verdict], r.verdict.value
 
 
-def _fmt(v: Any) -> str:
+def fmt_value(v: Any) -> str:
     """A witness value: short when that is exact, else every digit it needs.
 
     A value is printed with 6 significant digits only when those read back as the
@@ -49,7 +49,7 @@ def _fmt(v: Any) -> str:
 def _kv(values: Mapping[str, Any] | None, ascii_only: bool = False) -> str:
     if not values:
         return ""
-    text = " ".join(f"{k}={_fmt(v)}" for k, v in values.items())
+    text = " ".join(f"{k}={fmt_value(v)}" for k, v in values.items())
     return text.replace("—", "nan") if ascii_only else text
 
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 import base64
 import html
 import json
-import math
 import re
 import shlex
 from collections.abc import Iterable, Mapping, Sequence
@@ -24,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from baliza.verify.report.common import KIND_TITLES, group, summary
-from baliza.verify.report.text import summary_line
+from baliza.verify.report.text import fmt_value, summary_line
 from baliza.verify.results import Result
 from baliza.verify.review.build import Figure, Review
 from baliza.verify.review.coverage import SOURCES, classify, comparison_status, transition_status
@@ -60,14 +59,10 @@ def slug(k: int, rid: str) -> str:
 
 
 def _fmt(v: Any) -> str:
+    """A witness value as the text report prints it (``true``/``false`` for flags)."""
     if isinstance(v, bool):
         return "true" if v else "false"
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "—"
-        short = f"{v:.6g}"
-        return short if float(short) == v else repr(v)
-    return str(v)
+    return fmt_value(v)
 
 
 # ------------------------------------------------------------------ the style sheet
