@@ -82,6 +82,9 @@ class Analysis:
     #: state or transition -> the depths at which the reachability rounds proved that
     #: no trace enters it (state) or fires it (transition) at exactly that depth
     unsat_at: dict[str, set[int]] = field(default_factory=dict)
+    #: Target (state or transition) -> depth -> why the reachability round found no
+    #: replayed trace to it there although z3 found traces.
+    unconfirmed_at: dict[str, dict[int, str]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.enc = Encoder(self.table, self.options, prefix="", z3ctx=self.z3ctx)
@@ -99,19 +102,25 @@ class Analysis:
     def find(self, target: Callable[[int, Unrolling], z3.BoolRef], depth: int,
              accept: Callable[[list[dict[str, Any]], str | None, int], bool],
              start: int = 1, defined_last: bool = True, share: int = 1,
-             skip: Callable[[int], bool] | None = None
+             skip: Callable[[int], bool] | None = None, realise_budget: int | None = None,
+             unconfirmed: int | None = None
              ) -> tuple[Verdict | None, list[dict[str, Any]] | None, str]:
         """Shortest trace (k = start..depth ticks) where ``target(k)`` holds, replayed.
 
         ``share``: each query gets ``1/share`` of the resource limit (the searches
         whose answer can only be a warning or a note spend less); ``skip(k)``: depths
-        already known to have no such trace. Then the replayed traces found so far
-        are tried (:meth:`known_witness`).
+        already known to have no such trace; ``realise_budget``: replayed ticks the
+        confirmation of one model may spend on realisations (default
+        ``replay.REALISE_BUDGET``); ``unconfirmed``: stop after that many models whose
+        replay is not accepted (a search whose models keep falling in the slack of
+        an abstraction). Then the replayed traces found so far are tried
+        (:meth:`known_witness`).
 
         Returns ``(VIOLATED, rows, "")`` for a confirmed witness, ``(None, None, "")``
         when there is none up to ``depth``, ``(UNKNOWN, None, reason)`` otherwise.
         """
         reason = ""
+        misses = 0
         opts = self.options
         if share > 1 and opts.rlimit > 0:
             opts = dataclasses.replace(opts, rlimit=max(1, opts.rlimit // share))
@@ -120,12 +129,17 @@ class Analysis:
             for k in range(start, depth + 1):
                 if skip is not None and skip(k):
                     continue
-                verdict, rows, why = self._find_at(k, target, accept, defined_last, opts)
+                verdict, rows, why = self._find_at(k, target, accept, defined_last, opts,
+                                                   realise_budget)
                 if verdict is Verdict.VIOLATED:
                     return verdict, rows, ""
                 if verdict is Verdict.UNKNOWN:
                     reason = why
                     if why.startswith("solver:"):
+                        break
+                    misses += 1
+                    if unconfirmed is not None and misses >= unconfirmed:
+                        reason = (f"{why}; {misses} such traces, deeper depths not tried")
                         break
         finally:
             if share > 1 and self.options.rlimit > 0:
@@ -141,7 +155,7 @@ class Analysis:
 
     def _find_at(self, k: int, target: Callable[[int, Unrolling], z3.BoolRef],
                  accept: Callable[[list[dict[str, Any]], str | None, int], bool],
-                 defined_last: bool, opts: Options
+                 defined_last: bool, opts: Options, realise_budget: int | None = None
                  ) -> tuple[Verdict | None, list[dict[str, Any]] | None, str]:
         """One depth of :meth:`find`."""
         u = self.unroll_to(k)
@@ -151,7 +165,8 @@ class Analysis:
             m = self.solver.model()
             ins = u.trace_inputs(m, k)
             states = u.model_states(m, k)
-            rows = confirm(self.table, ins, accept, states, options=self.options)
+            rows = confirm(self.table, ins, accept, states, options=self.options,
+                           budget=realise_budget)
             if rows is not None:
                 self.witnesses.append(rows)
                 return Verdict.VIOLATED, rows, ""
@@ -197,6 +212,11 @@ class Analysis:
             u = self.unroll_to(k)
             self.reached_depth = k
             tried: set[str] = set()
+            # transitions a model fired where the float replay did not: later rounds
+            # at this depth ask for traces without them (one refused boundary, such
+            # as an equality with an enclosed constant, would otherwise fail every
+            # round behind it the same way)
+            refused: list[int] = []
             while True:  # one round: any target neither covered nor tried at depth k
                 todo_s = [n for n, st in self.reach.items()
                           if st.verdict is not Verdict.VIOLATED and n not in tried]
@@ -206,25 +226,43 @@ class Analysis:
                     break
                 target = z3.Or(*[u.configs[k].state == sid[n] for n in todo_s],
                                *[u.steps[k - 1].fired == tid[n] for n in todo_t], self.z3ctx)
-                res, why = timed_check(self.solver, self.options, *u.until(k), target)
+                blocks = [u.steps[i].fired != r for r in refused for i in range(k)]
+                res, why = timed_check(self.solver, self.options, *u.until(k), *blocks,
+                                       target)
                 if res == z3.unknown:
                     for n in todo_s:
                         self.reach[n].how = f"solver: {why}"
                     break
                 if res != z3.sat:
-                    for n in todo_s + todo_t:
-                        self.unsat_at.setdefault(n, set()).add(k)
+                    if refused:
+                        ids = ", ".join(self.table.transitions[r].id for r in refused)
+                        why = (f"every {k}-tick trace z3 finds to it fires {ids} where the "
+                               "float replay does not")
+                        for n in todo_s:
+                            self.reach[n].how = why
+                        for n in todo_s + todo_t:
+                            self.unconfirmed_at.setdefault(n, {})[k] = why
+                    else:
+                        for n in todo_s + todo_t:
+                            self.unsat_at.setdefault(n, set()).add(k)
                     break
                 # the model (and the target) stay referenced until the next round: z3
                 # recycles the ids of freed terms, and the ids decide its tie-breaks
                 m = self.solver.model()
-                tried.add(self._reach_model(k, u, m, todo_s))
+                name, refuse = self._reach_model(k, u, m, todo_s)
+                tried.add(name)
+                if refuse is not None and refuse not in refused:
+                    refused.append(refuse)
         # shared by every reach result: counted once, in the group time
         self.timing["reachability"] = time.perf_counter() - t0
 
-    def _reach_model(self, k: int, u: Unrolling, m: z3.ModelRef, todo_s: list[str]) -> str:
+    def _reach_model(self, k: int, u: Unrolling, m: z3.ModelRef, todo_s: list[str]
+                     ) -> tuple[str, int | None]:
         """Replay the trace of a model of the round at depth ``k`` and cover what it
-        reaches; the name of the target the round tried."""
+        reaches; the name of the target the round tried and, when no replay
+        confirms the trace, the index of the transition the model fires at the
+        first tick where the replay leaves it even after repairing boundary readings
+        (``None`` if that tick is a stay in the model)."""
         states = u.model_states(m, k)
         fired = m.eval(u.steps[k - 1].fired, model_completion=True).as_long()
         name = states[-1] if states[-1] in todo_s else self.table.transitions[fired].id
@@ -239,15 +277,23 @@ class Analysis:
                 r[-1]["state"] == last_state and r[-1]["transition"] == last_tr
                 or name in {x["state"] for x in r} | {x["transition"] for x in r})
 
+        info: dict[str, Any] = {}
         rows = confirm(self.table, ins, ok, states, options=self.options,
-                       budget=REACH_REALISE_BUDGET)
+                       budget=REACH_REALISE_BUDGET, report=info)
         if rows is not None:
             self.witnesses.append(rows)
             self._cover(rows)
-        elif name in self.reach:
-            self.reach[name].how = (f"z3 reaches it in {k} ticks (states {states}) but "
-                                    "the float replay did not confirm")
-        return name
+            return name, None
+        why = (f"z3 reaches it in {k} ticks (states {states}) but the float replay did "
+               "not confirm")
+        if name in self.reach:
+            self.reach[name].how = why
+        self.unconfirmed_at.setdefault(name, {})[k] = why
+        j = info.get("deviation", k)
+        if j >= k:
+            return name, None
+        at = m.eval(u.steps[j].fired, model_completion=True).as_long()
+        return name, (at if at >= 0 else None)
 
     def _cover(self, rows: list[dict[str, Any]]) -> None:
         """Every state a replayed trace visits and every transition it fires is covered

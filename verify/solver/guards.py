@@ -279,11 +279,15 @@ def _fires(table: Table, an: Analysis, t: Transition, loc: Location,
     def accept(rows: list[dict[str, Any]], err: str | None, k: int) -> bool:
         return err is None and len(rows) == k and rows[-1]["transition"] == t.id
 
-    # a coverage fact (severity info/warning): a fifth of the budget per query, and
-    # not again at the depths the reachability rounds already proved impossible
+    # a coverage fact (severity info/warning): a fifth of the budget per query, not
+    # again at the depths where the reachability rounds proved it impossible or
+    # found no replayed trace to it, and two models that no replay confirms end it
     done = an.unsat_at.get(t.id, set())
+    tried = an.unconfirmed_at.get(t.id, {})
     verdict, found, reason = an.find(target, an.options.depth, accept, share=FIRES_SHARE,
-                                     skip=done.__contains__)
+                                     skip=lambda k: k in done or k in tried, unconfirmed=2)
+    if verdict is None and tried:
+        verdict, reason = Verdict.UNKNOWN, tried[max(tried)]
     if verdict is Verdict.VIOLATED:
         return Result(f"guard.fires.{t.id}", "guard.fires", Verdict.PROVED, loc,
                       f"transition {t.id} fires on a replayed {len(found or [])}-tick trace",

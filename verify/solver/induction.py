@@ -8,6 +8,9 @@ is preserved along every such path holds on every reachable tick.
 
 * :func:`houdini` keeps the largest subset of candidate properties that holds
   after tick 1 and is 1-inductive *together* (each may assume all the others);
+  the latched relations that hold by the table's structure
+  (:func:`~baliza.verify.solver.properties.latched_by_structure`) are kept
+  without a query and assumed by the others;
 * :func:`k_induction` tries one property for ``k = 2 .. Options.induction`` with
   the proved lemmas assumed at every configuration and the simple-path
   constraint (the configurations of the frame pairwise distinct).
@@ -22,7 +25,7 @@ import z3
 
 from baliza.rules.model import Table
 from baliza.verify.solver.options import Options, new_solver, timed_check
-from baliza.verify.solver.properties import Prop
+from baliza.verify.solver.properties import Prop, latched_by_structure
 from baliza.verify.solver.transition import Config, Encoder, Tick, Unrolling
 
 
@@ -70,28 +73,37 @@ def houdini(table: Table, options: Options, z3ctx: z3.Context, candidates: list[
     # base case: after the first tick, in a solver of its own holding one tick
     # only (the BMC solver holds the whole unrolling of the reachability search,
     # every model of which must extend to all its ticks: far slower, same answer)
+    # latched relations that hold by the table's structure need no query; they are
+    # assumed, never re-proved, by the queries about the others
+    known = latched_by_structure(table, candidates)
+    known_ids = {p.id for p in known}
+    rest = [p for p in candidates if p.id not in known_ids]
     benc = Encoder(table, options, prefix="b.", z3ctx=z3ctx)
     bs = new_solver(options, z3ctx)
     u = Unrolling(benc, bs)
     u.extend()
     terms = {p.id: p.build(benc, u.configs[1], u.ticks[0], u.steps[0].outputs)
-             for p in candidates}
+             for p in rest}
     u.flush()
-    alive = filter_goals(bs, u.until(1), candidates, terms, options=options)
+    alive = filter_goals(bs, u.until(1), rest, terms, options=options)
     fr = induction_frame(table, options, z3ctx, 1, "h")
     s, cs, xs, outs, enc = fr.solver, fr.configs, fr.ticks, fr.outputs, fr.enc
-    hyp = {p.id: z3.Bool(f"hyp.{p.id}", z3ctx) for p in alive}
+    hyp = {p.id: z3.Bool(f"hyp.{p.id}", z3ctx) for p in known + alive}
     goal = {}
-    for p in alive:
+    for p in known + alive:
         s.add(z3.Implies(hyp[p.id], p.build(enc, cs[0], xs[0], outs[0])))
+    for p in alive:
         goal[p.id] = p.build(enc, cs[1], xs[1], outs[1])
     s.add(*enc.ctx.side)
-    if alive and timed_check(s, options, *[hyp[q.id] for q in alive])[0] != z3.sat:
+    base = [hyp[p.id] for p in known]
+    if alive and timed_check(s, options, *base, *[hyp[q.id] for q in alive])[0] != z3.sat:
         # the hypotheses and one tick are inconsistent (or the solver gave up):
         # nothing can be concluded from an empty frame
-        notes.append("induction frame inconsistent or unknown; no lemma kept")
-        return []
-    return filter_goals(s, [], alive, goal, hyp, options)
+        notes.append("induction frame inconsistent or unknown; no lemma kept but the "
+                     "structural ones")
+        return known
+    kept = {p.id for p in filter_goals(s, base, alive, goal, hyp, options)}
+    return [p for p in candidates if p.id in known_ids or p.id in kept]
 
 
 def filter_goals(s: z3.Solver, base: list[z3.BoolRef], cands: list[Prop],

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import TYPE_CHECKING, Any
 
 import z3
@@ -130,6 +131,47 @@ def constant_value(e: Expr, table: Table) -> float | None:
     return v if math.isfinite(v) else None
 
 
+_FLOAT_FUNCS = {"sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin,
+                "acos": math.acos, "atan": math.atan}
+
+
+def _numeral(t: z3.ArithRef) -> Fraction | None:
+    """The exact rational of ``t`` if it simplifies to a rational numeral."""
+    v = z3.simplify(t)
+    if z3.is_rational_value(v):
+        return Fraction(v.numerator_as_long(), v.denominator_as_long())
+    return None
+
+
+def numeral_enclosure(f: str, args: Sequence[z3.ArithRef]) -> tuple[float, float] | None:
+    """An interval holding ``f`` at arguments that are rational numerals (a register
+    fixed to a replayed value, say), or ``None``.
+
+    The float function is taken at the two floats next to the exact argument and
+    widened by :data:`ENCLOSURE_REL` (the libm error is an ulp or two); every
+    function here is monotone between them (``sin``/``cos`` move by at most their
+    distance), and the arguments are kept away from the points where the slope is
+    unbounded (the ends of the domain of ``asin``/``acos``, the poles of ``tan``)."""
+    if f not in _FLOAT_FUNCS or len(args) != 1:
+        return None
+    a = _numeral(args[0])
+    if a is None or abs(a) > 1e15:
+        return None
+    lo_x, hi_x = math.nextafter(float(a), -math.inf), math.nextafter(float(a), math.inf)
+    if f in ("asin", "acos") and not (-1 + 1e-6 < lo_x and hi_x < 1 - 1e-6):
+        return None
+    if f == "tan" and abs(math.cos(float(a))) < 1e-6:
+        return None
+    fn = _FLOAT_FUNCS[f]
+    lo_y, hi_y = sorted((fn(lo_x), fn(hi_x)))
+    if f in ("sin", "cos"):
+        # not monotone: the value at the exact argument is within |f'| <= 1 times the
+        # distance of the two floats of either end (the others are monotone there)
+        lo_y, hi_y = lo_y - (hi_x - lo_x), hi_y + (hi_x - lo_x)
+    pad = ENCLOSURE_REL * max(1.0, abs(lo_y), abs(hi_y))
+    return lo_y - pad, hi_y + pad
+
+
 def _enclose(v: z3.ArithRef, value: float) -> list[z3.BoolRef]:
     """``v`` within :data:`ENCLOSURE_REL` (relative) of the float ``value``."""
     delta = ENCLOSURE_REL * max(1.0, abs(value))
@@ -209,6 +251,8 @@ class LemmaTrig:
             lem += _enclose(y, value)
             self.abstractions.add(f"{f}({', '.join(str(a) for a in e.args)}) enclosed "
                                   "around its float value")
+        elif (around := numeral_enclosure(f, args)) is not None:
+            lem += [y >= rational(around[0], self.z3ctx), y <= rational(around[1], self.z3ctx)]
         else:
             self.abstractions.add(f"{f} abstracted by range/monotonicity lemmas")
         # consistency / monotonicity with earlier applications of the same function

@@ -27,19 +27,21 @@ whose guards read inputs, but no reading within range can make one hold) and
 
 from __future__ import annotations
 
-import re
 import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import z3
 
+from baliza.rules.evaluate import EvalError, compile_scalar
 from baliza.rules.model import Table, Transition
 from baliza.verify.progress import note
 from baliza.verify.results import Location, Result, Verdict
 from baliza.verify.solver.analysis import Analysis
 from baliza.verify.solver.guards import stay_trace
+from baliza.verify.solver.numerals import rational, to_float
 from baliza.verify.solver.options import new_solver, timed_check
+from baliza.verify.solver.replay import REACH_REALISE_BUDGET
 from baliza.verify.solver.transition import Config, Encoder, Unrolling
 
 
@@ -98,71 +100,136 @@ def deadlock_results(table: Table, an: Analysis,
 # -- stuck: no reading can ever make a transition fire --------------------------------
 
 
-def _consts(terms: Sequence[z3.ExprRef]) -> dict[str, z3.ExprRef]:
-    """The uninterpreted constants of ``terms`` by name (sorted walk: deterministic)."""
-    out: dict[str, z3.ExprRef] = {}
-    seen: set[int] = set()
-    todo = list(terms)
-    while todo:
-        e = todo.pop()
-        if e.get_id() in seen:
-            continue
-        seen.add(e.get_id())
-        if z3.is_const(e) and e.decl().kind() == z3.Z3_OP_UNINTERPRETED:
-            out[e.decl().name()] = e
-        elif z3.is_app(e):
-            todo.extend(e.children())
-        elif z3.is_quantifier(e):
-            todo.append(e.body())
-    return dict(sorted(out.items()))
+#: Candidate readings the stuck analysis may collect for one state before it gives
+#: up (``unknown``); every round of its refinement adds one.
+STUCK_CANDIDATES = 16
+
+#: Passes of the bounded search for a stuck trace (each pass that refutes a trace
+#: adds the reading that frees it and searches again).
+STUCK_PASSES = 3
 
 
-def _no_guard_can_hold(enc: Encoder, trs: Sequence[Transition], c: Config,
-                       tag: str) -> z3.BoolRef:
-    """``forall readings in range: no guard of trs holds`` at configuration ``c``.
+def _exact(val: z3.ExprRef) -> z3.ExprRef:
+    """A model value as a rational numeral (algebraic numbers rounded to 30 digits:
+    a candidate, never a verdict, rests on it)."""
+    if z3.is_algebraic_value(val):
+        return val.approx(30)
+    return val
 
-    The readings of a fresh tick, and the auxiliary variables the guards' encoding
-    defines, are bound; the constants of ``outer`` (the assertions already made
-    about ``c``) stay free. The encoding's side constraints of these guards are
-    taken back out of ``enc`` (they hold only under the quantifier)."""
+
+def _blocked(enc: Encoder, trs: Sequence[Transition], c: Config,
+             reading: Mapping[str, z3.ExprRef]) -> z3.BoolRef:
+    """``no guard of trs holds at configuration c for this reading`` (the readings
+    fixed to numerals), with the encoding's side constraints of these guards taken
+    back out of ``enc`` and put inside (they define auxiliaries of this term only).
+
+    The auxiliaries stay free: the term over-approximates the configurations where
+    the reading frees none of ``trs``, which is the sound side for a proof that
+    every configuration is freed by one of a set of readings."""
     ctx = enc.ctx
     n_side, n_def, n_valid = len(ctx.side), len(ctx.side_defined), len(ctx.valid)
-    n_fresh = ctx._fresh
-    x = enc.tick(tag)
-    env = enc.env(c, x)
+    env: dict[str, Any] = {**c.regs, **reading}
     guards = [ctx.bool(t.guard, env) for t in trs]
     side = list(ctx.side[n_side:])
     del ctx.side[n_side:], ctx.side_defined[n_def:], ctx.valid[n_valid:]
-    dom = [z3.And(v >= enc.real(i.lo), v <= enc.real(i.hi))
-           for i in enc.table.inputs for v in (x.values[i.name],)]
-    defined = z3.And(*dom, *side, enc.z3ctx)
-    body = z3.Implies(defined, z3.Not(z3.Or(*guards, enc.z3ctx)))
-    # bound: the readings of the fresh tick and the auxiliaries defined just now
-    aux = re.compile(rf"^{re.escape(enc.prefix)}.*[!.](\d+)$")
-    bound = [v for n, v in _consts([body]).items()
-             if n.endswith(f"@{tag}") or ((m := aux.match(n)) is not None
-                                          and int(m.group(1)) > n_fresh)]
-    if not bound:
-        return z3.And(defined, body)
-    # ... and the guards can be evaluated for some reading (a configuration where
-    # they never can, e.g. asin of a value beyond 1, is partial.*'s finding)
-    return z3.And(z3.ForAll(bound, body), z3.Exists(bound, defined))
+    return z3.And(*side, z3.Not(z3.Or(*guards, enc.z3ctx)), enc.z3ctx)
 
 
-def _stuck_at(table: Table, an: Analysis, trs: Sequence[Transition],
-              regs: Mapping[str, float]) -> bool:
-    """Whether z3 proves that at the registers ``regs`` (floats, taken exactly) no
-    reading within the declared ranges makes a guard of ``trs`` hold."""
+class _Blocks:
+    """The :func:`_blocked` terms of one configuration, one per candidate reading,
+    built once each (a function application shared by two of them is one variable,
+    whose lemmas the first term carries: they are always assumed together)."""
+
+    def __init__(self, enc: Encoder, trs: Sequence[Transition], c: Config) -> None:
+        self.enc, self.trs, self.c = enc, trs, c
+        self.terms: list[z3.BoolRef] = []
+
+    def of(self, readings: Sequence[Mapping[str, z3.ExprRef]]) -> list[z3.BoolRef]:
+        for x in readings[len(self.terms):]:
+            self.terms.append(_blocked(self.enc, self.trs, self.c, x))
+        return list(self.terms)
+
+
+def _freeing(table: Table, an: Analysis, trs: Sequence[Transition],
+             regs: Mapping[str, z3.ExprRef]) -> tuple[str, dict[str, z3.ExprRef] | None, str]:
+    """At the registers ``regs`` (numerals, taken exactly): ``("stuck", None, "")``
+    when z3 proves that no reading within the declared ranges (all present) makes a
+    guard of ``trs`` hold, ``("free", reading, "")`` with a reading that may, or
+    ``("unknown", None, why)``.
+
+    The auxiliaries of the guards' encoding are existential here, so ``stuck`` is
+    sound (the true values satisfy the side constraints), while a ``free`` reading
+    is only a candidate."""
     enc = Encoder(table, an.options, prefix="stuck.", z3ctx=an.z3ctx)
     c = enc.config("c")
     x = enc.tick("x")
-    env = enc.env(c, x)
+    # the registers substituted, not equated: a function of registers only becomes
+    # a function of a numeral, enclosed tightly (lemmas.numeral_enclosure)
+    env = {**enc.env(c, x), **{k: v for k, v in regs.items() if k in c.regs}}
     guards = [enc.ctx.bool(t.guard, env) for t in trs]
     s = new_solver(an.options, an.z3ctx)
-    s.add(enc.in_domain(x), *[z3.Not(m) for m in x.miss.values()], *enc.ctx.side,
-          *[c.regs[k] == enc.real(float(v)) for k, v in regs.items() if k in c.regs])
-    r, _ = timed_check(s, an.options, z3.Or(*guards, an.z3ctx))
-    return r == z3.unsat
+    s.add(enc.in_domain(x), *[z3.Not(m) for m in x.miss.values()], *enc.ctx.side)
+    r, why = timed_check(s, an.options, z3.Or(*guards, an.z3ctx))
+    if r == z3.unsat:
+        return "stuck", None, ""
+    if r == z3.unknown:
+        return "unknown", None, why
+    m = s.model()
+    return "free", {i.name: _exact(m.eval(x.values[i.name], model_completion=True))
+                    for i in table.inputs}, ""
+
+
+def _corners(table: Table, read: set[str], z3ctx: z3.Context) -> list[dict[str, z3.ExprRef]]:
+    """The first candidate readings: every combination of the bounds of the inputs the
+    guards read (at most half of :data:`STUCK_CANDIDATES`; the others at their lower
+    bound). A threshold on one input is freed at a bound if anywhere."""
+    names = sorted(read)
+    out: list[dict[str, z3.ExprRef]] = []
+    for bits in range(2 ** len(names)):
+        if len(out) >= STUCK_CANDIDATES // 2:
+            break
+        out.append({i.name: rational(i.hi if i.name in names and bits >> names.index(i.name) & 1
+                                     else i.lo, z3ctx) for i in table.inputs})
+    return out
+
+
+def _float_regs(regs: Mapping[str, Any], z3ctx: z3.Context) -> dict[str, z3.ExprRef]:
+    return {k: rational(float(v), z3ctx) for k, v in regs.items()
+            if isinstance(v, float | int) and not isinstance(v, bool)}
+
+
+def _refine(table: Table, an: Analysis, trs: Sequence[Transition], solver: z3.Solver,
+            enc: Encoder, c: Config, readings: list[dict[str, z3.ExprRef]]
+            ) -> tuple[str, str]:
+    """Is there a configuration ``c`` allowed by ``solver`` that no reading frees?
+
+    Counterexample-guided, with quantifier-free queries only: ask for a ``c`` that
+    none of the candidate ``readings`` frees (unsat: every configuration is freed by
+    one of them, ``"proved"``); at that ``c``, ask for a reading that frees it (none:
+    ``"stuck"``, a configuration of the over-approximation that no reading frees);
+    otherwise add that reading to ``readings`` (in place) and ask again. ``"unknown"``
+    when the solver gives up, ``"open"`` when :data:`STUCK_CANDIDATES` readings do
+    not settle it (the lemmas that abstract a function of the registers leave room
+    on both sides of its true value). Returns the answer and, unless ``proved``,
+    the reason."""
+    blocks = _Blocks(enc, trs, c)
+    while True:
+        r, why = timed_check(solver, an.options, *blocks.of(readings))
+        if r == z3.unsat:
+            return "proved", ""
+        if r == z3.unknown:
+            return "unknown", f"solver: {why}"
+        if len(readings) >= STUCK_CANDIDATES:
+            return "open", (f"{STUCK_CANDIDATES} candidate readings did not settle "
+                            "whether some configuration is freed by none")
+        m = solver.model()
+        regs = {k: _exact(m.eval(v, model_completion=True)) for k, v in c.regs.items()}
+        verdict, reading, why = _freeing(table, an, trs, regs)
+        if verdict == "stuck":
+            return "stuck", ""
+        if reading is None:
+            return "unknown", f"solver: {why}"
+        readings.append(reading)
 
 
 def stuck_results(table: Table, an: Analysis,
@@ -173,14 +240,15 @@ def stuck_results(table: Table, an: Analysis,
     sensors read?
 
     * ``proved``: in every configuration of the state that the proved invariants
-      allow, some reading within the declared ranges makes a guard hold (z3:
-      ``exists registers. forall readings. no guard`` is unsat).
+      allow, one of a finite set of readings within the declared ranges makes a
+      guard hold (found by counterexample-guided refinement, :func:`_refine`, with
+      quantifier-free queries only).
     * ``violated``: a replayed trace enters the state, and at its registers z3
       proves that no reading within range makes any guard hold (exact
       arithmetic); or every transition out of the state is dead.
     * ``unknown`` (severity warning): such registers exist in the
       over-approximation, but no trace within the BMC depth reaches them, or the
-      solver gave up.
+      solver or the refinement gave up.
     """
     inputs = {i.name for i in table.inputs}
     out: list[Result] = []
@@ -207,27 +275,32 @@ def stuck_results(table: Table, an: Analysis,
                 seconds=time.perf_counter() - t0, details={"transitions": [t.id for t in trs]}))
             continue
         # first with the registers unconstrained (cheap, and enough when the inputs
-        # alone decide), then over the proved over-approximation of the reachable set
+        # alone decide), then over the proved over-approximation of the reachable
+        # set; the candidate readings found carry over
+        corners = _corners(table, read & inputs, an.z3ctx)
+        readings = list(corners)
         bare = Encoder(table, an.options, prefix=f"lb.{st.name}.", z3ctx=an.z3ctx)
-        c = bare.config("c")
-        sb = new_solver(an.options, an.z3ctx)
-        r, why = timed_check(sb, an.options,
-                             _no_guard_can_hold(bare, trs, c, "any"))
-        if r != z3.unsat:
+        answer, why = _refine(table, an, trs, new_solver(an.options, an.z3ctx), bare,
+                              bare.config("c"), readings)
+        if answer != "proved":
             fr = an.frame(f"l.{st.name}")
             fr.solver.add(fr.config.state == an.enc.sid[st.name])
             fr.flush()
-            q = _no_guard_can_hold(fr.enc, trs, fr.config, "any")
-            r, why = timed_check(fr.solver, an.options, q)
+            answer, why = _refine(table, an, trs, fr.solver, fr.enc, fr.config, readings)
         what = f"no reading within the declared ranges makes a guard of {ids} hold"
-        if r == z3.unsat:
+        if answer == "proved":
             out.append(Result(
                 rid, "liveness.stuck", Verdict.PROVED, loc,
-                f"in every configuration of {st.name} allowed by the proved invariants, some "
-                f"reading within the declared ranges makes a guard of {ids} hold: "
-                f"{st.name} is never stuck", seconds=time.perf_counter() - t0))
+                f"in every configuration of {st.name} allowed by the proved invariants, one "
+                f"of {len(readings) or 'any'} reading(s) within the declared ranges makes a "
+                f"guard of {ids} hold: {st.name} is never stuck",
+                seconds=time.perf_counter() - t0))
             continue
-        rows = None if r == z3.unknown else _stuck_trace(table, an, st.name, trs)
+        # the search for a trace starts from the corners only: the readings the
+        # refinement added free configurations that the lemmas' slack admits, and
+        # each one makes every query of the search dearer
+        rows = (_stuck_trace(table, an, st.name, trs, list(corners))
+                if answer in ("stuck", "open") else None)
         if rows is not None:
             out.append(Result(
                 rid, "liveness.stuck", Verdict.VIOLATED, loc,
@@ -236,7 +309,9 @@ def stuck_results(table: Table, an: Analysis,
                 witness={"trace": rows}, seconds=time.perf_counter() - t0,
                 details={"transitions": [t.id for t in trs]}))
             continue
-        reason = (f"solver: {why}" if r == z3.unknown else
+        reason = (why if answer == "unknown" else
+                  f"{why}, and no trace within {an.options.depth} ticks reaches a "
+                  "configuration that none frees" if answer == "open" else
                   f"z3 finds configurations of {st.name} in the over-approximation where "
                   f"{what}, but no trace within {an.options.depth} ticks reaches one")
         out.append(Result(rid, "liveness.stuck", Verdict.UNKNOWN, loc,
@@ -245,30 +320,66 @@ def stuck_results(table: Table, an: Analysis,
     return out
 
 
-def _stuck_trace(table: Table, an: Analysis, state: str,
-                 trs: Sequence[Transition]) -> list[dict[str, Any]] | None:
+def _stuck_trace(table: Table, an: Analysis, state: str, trs: Sequence[Transition],
+                 readings: list[dict[str, z3.ExprRef]]) -> list[dict[str, Any]] | None:
     """A replayed trace whose last tick starts in ``state`` at registers where no
-    reading in range makes a guard hold (checked again on the replayed floats)."""
+    reading in range makes a guard hold (proved again at the replayed floats).
+
+    The bounded search asks for a configuration of ``state`` that none of the
+    candidate ``readings`` frees; a replayed trace that some reading frees after all
+    adds that reading (in place) and, after the pass, the search runs again (at
+    most :data:`STUCK_PASSES` passes)."""
     sid = an.enc.sid[state]
+
+    blocks: dict[int, _Blocks] = {}
 
     def target(k: int, u: Unrolling) -> z3.BoolRef:
         c = u.configs[k - 1]
-        return z3.And(c.state == sid, _no_guard_can_hold(u.enc, trs, c, f"stuck{k}"))
+        b = blocks.setdefault(k, _Blocks(u.enc, trs, c))
+        return z3.And(c.state == sid, *b.of(readings), an.z3ctx)
 
     seen: dict[tuple[tuple[str, float], ...], bool] = {}
+    guards = [compile_scalar(t.guard) for t in trs]
+
+    def freed_in_floats(regs: Mapping[str, Any]) -> bool:
+        # cheap first: a candidate reading under which the engine's own evaluation
+        # of a guard holds frees these registers (no z3 query needed)
+        for x in readings:
+            env = {**table.constants, **regs, **{n: to_float(v) for n, v in x.items()}}
+            for g in guards:
+                try:
+                    if g(env) is True:
+                        return True
+                except (EvalError, ValueError, OverflowError, ZeroDivisionError):
+                    continue
+        return False
 
     def accept(rows: list[dict[str, Any]], err: str | None, k: int) -> bool:
         if err is not None or not rows or rows[-1]["source"] != state \
                 or rows[-1]["transition"] is not None:
             return False
-        key = tuple(sorted(rows[-1]["registers"].items()))
+        regs = rows[-1]["registers"]
+        key = tuple(sorted(regs.items()))
+        if key not in seen and freed_in_floats(regs):
+            seen[key] = False
         if key not in seen:
-            seen[key] = _stuck_at(table, an, trs, rows[-1]["registers"])
+            verdict, reading, _ = _freeing(table, an, trs, _float_regs(regs, an.z3ctx))
+            seen[key] = verdict == "stuck"
+            if reading is not None and len(readings) < STUCK_CANDIDATES:
+                readings.append(reading)
         return seen[key]
 
-    # an unknown here is a warning: a fifth of the budget per query
-    verdict, rows, _ = an.find(target, an.options.depth, accept, share=2)
-    return rows if verdict is Verdict.VIOLATED else None
+    for _ in range(STUCK_PASSES):
+        n = len(readings)
+        # an unknown here is a warning: a fifth of the budget per query, and two
+        # models that no replay confirms end the pass
+        verdict, rows, _ = an.find(target, an.options.depth, accept, share=5,
+                                   realise_budget=REACH_REALISE_BUDGET, unconfirmed=2)
+        if verdict is Verdict.VIOLATED:
+            return rows
+        if len(readings) == n or verdict is None:
+            break
+    return None
 
 
 def liveness_results(table: Table, an: Analysis,

@@ -11,7 +11,8 @@ engine row. The table's own properties are its ``always`` invariants
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+import dataclasses
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,6 +40,8 @@ class Prop:
     build: Callable[[Encoder, Config, Tick, Mapping[str, z3.ArithRef]], z3.BoolRef]
     holds: Callable[[Mapping[str, Any]], bool | None]
     origin: str = "table"   # "table" (reported) or "aux" (candidate lemma)
+    #: For a latched relation: (transition id, register, state); see :func:`aux_props`.
+    latched: tuple[str, str, str] | None = None
 
 
 def invariant_prop(table: Table, inv: Any) -> Prop:
@@ -130,9 +133,48 @@ def aux_props(table: Table) -> list[Prop]:
                 continue
             closure = _closure(succ, t.target)
             for qn in sorted(closure):
-                props.append(_rel_prop(f"aux.latched.{t.id}.{a.register}.{qn}", a.loc,
-                                       a.register, a.expr, qn))
+                p = _rel_prop(f"aux.latched.{t.id}.{a.register}.{qn}", a.loc,
+                              a.register, a.expr, qn)
+                props.append(dataclasses.replace(p, latched=(t.id, a.register, qn)))
     return props
+
+
+def latched_by_structure(table: Table, cands: Sequence[Prop]) -> list[Prop]:
+    """The latched relations among ``cands`` that hold by the table's structure alone,
+    without a solver query (the largest such set: a fixpoint).
+
+    A relation ``r == e`` latched by transition ``t`` (``e`` reads registers only,
+    none of them assigned after ``r`` in ``t``, so ``r == e`` right after ``t``
+    fires) holds in state ``q`` on every reachable tick when ``q`` is not the
+    initial state and every transition into ``q`` is ``t`` itself, or assigns
+    neither ``r`` nor a register ``e`` reads and leaves a state where the same
+    relation holds; a tick that fires nothing changes no register. The engine's
+    semantics make this an induction over ticks; z3 would need nonlinear
+    reasoning to see that two copies of ``e`` over equal registers are equal,
+    which can cost it minutes."""
+    by_id = {t.id: t for t in table.transitions}
+    initial = table.initial.name
+    held: dict[tuple[str, str, str], Prop] = {p.latched: p for p in cands if p.latched}
+    changed = True
+    while changed:
+        changed = False
+        for key in list(held):
+            tid, reg, q = key
+            t = by_id[tid]
+            expr = next(a.expr for a in t.assignments if a.register == reg)
+            touched = expr.names() | {reg}
+            ok = q != initial
+            for u in table.transitions:
+                if not ok:
+                    break
+                if u.target != q or u.id == tid:
+                    continue
+                ok = not ({a.register for a in u.assignments} & touched) and \
+                    (tid, reg, u.source) in held
+            if not ok:
+                del held[key]
+                changed = True
+    return [p for p in cands if p.latched in held]
 
 
 def _closure(succ: Mapping[str, set[str]], start: str) -> set[str]:

@@ -192,11 +192,14 @@ def confirm(table: Table, inputs: Sequence[Mapping[str, float]],
             accept: Callable[[list[dict[str, Any]], str | None, int], bool],
             expected: Sequence[str] | None = None, tries: int = 12,
             seed: int = 0, options: Options | None = None,
-            budget: int | None = None) -> list[dict[str, Any]] | None:
+            budget: int | None = None,
+            report: dict[str, Any] | None = None) -> list[dict[str, Any]] | None:
     """Replay ``inputs`` and probes around them; the first trace ``accept`` takes.
 
     ``budget``: replayed ticks the realisations may spend (default
-    :data:`REALISE_BUDGET`).
+    :data:`REALISE_BUDGET`). ``report``, when given, receives ``deviation``: the
+    first tick where the replay leaves ``expected`` even after
+    :func:`repair_partial` (``len(inputs)`` when it follows it to the end).
 
     ``accept(rows, error, n)`` judges the rows of a replay of ``n`` ticks (``n`` is
     more than ``len(inputs)`` for a realisation, see below).
@@ -230,8 +233,10 @@ def confirm(table: Table, inputs: Sequence[Mapping[str, float]],
 
     probes: list[list[dict[str, float]]] = []
     if expected is not None:
-        fixed = repair(table, inputs, expected)
-        if fixed is not None:
+        fixed, dev = repair_partial(table, inputs, expected)
+        if report is not None:
+            report["deviation"] = dev
+        if dev >= len(fixed):
             probes.append(fixed)
         got = [r["state"] if "error" not in r else "!" for r in rows]
         j = next((i for i, (a, b) in enumerate(zip(got, expected, strict=False)) if a != b),
@@ -287,9 +292,18 @@ def _deviation(table: Table, inputs: Sequence[Mapping[str, float]],
 
 def repair(table: Table, inputs: Sequence[Mapping[str, float]], expected: Sequence[str]
            ) -> list[dict[str, float]] | None:
+    """See :func:`repair_partial`: its repaired sequence if the replay follows
+    ``expected`` to the end, else ``None``."""
+    seq, j = repair_partial(table, inputs, expected)
+    return seq if j >= len(seq) else None
+
+
+def repair_partial(table: Table, inputs: Sequence[Mapping[str, float]],
+                   expected: Sequence[str]) -> tuple[list[dict[str, float]], int]:
     """Nudge readings, greedily, until the replay follows ``expected`` (the states z3
-    predicted after each tick); ``None`` if that does not succeed within
-    :data:`REPAIR_REPLAYS` replays.
+    predicted after each tick), within :data:`REPAIR_REPLAYS` replays; the sequence
+    that got farthest and the first tick where its replay leaves ``expected``
+    (``len(inputs)`` when it follows it to the end).
 
     A z3 model often sits on the boundary of several guards at once (``SF1 = 299``
     beside ``SF1 > 299``; a latched ``R`` equal to ``R_min``), where float rounding
@@ -305,9 +319,9 @@ def repair(table: Table, inputs: Sequence[Mapping[str, float]], expected: Sequen
     >>> t = load("paper")
     >>> x = {"SF1": 299.0, "SF2": 20.0, "SF3": 20.0, "SR1": 20.0, "SR2": 20.0,
     ...      "SR3": 20.0, "heading": 0.0, "odometer": 0.0}
-    >>> fixed = repair(t, [x], ["MEASURE"])
-    >>> fixed[0]["SF1"] > 299.0
-    True
+    >>> fixed, j = repair_partial(t, [x], ["MEASURE"])
+    >>> fixed[0]["SF1"] > 299.0, j
+    (True, 1)
     """
     domains = {i.name: (i.lo, i.hi) for i in table.inputs}
     cur = [dict(x) for x in inputs]
@@ -323,7 +337,7 @@ def repair(table: Table, inputs: Sequence[Mapping[str, float]], expected: Sequen
                         continue
                     for sign in (1.0, -1.0):
                         if left <= 0:
-                            return None
+                            return cur, j
                         lo, hi = domains.get(name, (-math.inf, math.inf))
                         p = [dict(x) for x in cur]
                         p[at][name] = min(hi, max(lo, v + sign * eps * max(1.0, abs(v))))
@@ -339,9 +353,9 @@ def repair(table: Table, inputs: Sequence[Mapping[str, float]], expected: Sequen
             if best is not None:
                 break
         if best is None:
-            return None
+            return cur, j
         cur = best
-    return cur
+    return cur, j
 
 
 class _Realiser:
