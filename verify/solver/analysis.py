@@ -357,18 +357,35 @@ class Analysis:
         def accept(rows: list[dict[str, Any]], err: str | None, k: int) -> bool:
             return err is None and len(rows) == k and p.holds(rows[-1]) is False
 
-        verdict, rows, reason = self.find(target, self.options.depth, accept)
+        # the base case of k-induction first (BMC to depth k), then k-induction, and
+        # the deeper BMC only for what it does not prove: a true invariant costs no
+        # deep unrolling, where z3's nonlinear queries grow fastest
+        shallow = min(self.options.induction, self.options.depth)
+        verdict, rows, reason = self.find(target, shallow, accept)
         if verdict is Verdict.VIOLATED:
             st.verdict, st.witness = Verdict.VIOLATED, rows
             st.how = f"counterexample in {len(rows or [])} ticks"
             return
-        k, why = k_induction(self.table, self.options, self.z3ctx, p, self.proved)
-        if k is not None and k <= self.options.depth:
-            st.verdict, st.how = Verdict.PROVED, f"{k}-inductive (simple paths)"
-            self.proved.append(p)
+        if verdict is None:
+            k, why = k_induction(self.table, self.options, self.z3ctx, p, self.proved)
+            if k is not None and k <= shallow:
+                st.verdict, st.how = Verdict.PROVED, f"{k}-inductive (simple paths)"
+                self.proved.append(p)
+                return
         else:
-            st.how = (reason + "; " if reason else "") + \
-                f"no counterexample within {self.options.depth} ticks; {why}"
+            # a trace z3 found, or a query it gave up on, within the base depth: no
+            # induction may rest on that base case
+            why = f"base case not established within {shallow} ticks"
+        if shallow < self.options.depth and not reason.startswith("solver:"):
+            verdict, rows, deeper = self.find(target, self.options.depth, accept,
+                                              start=shallow + 1)
+            if verdict is Verdict.VIOLATED:
+                st.verdict, st.witness = Verdict.VIOLATED, rows
+                st.how = f"counterexample in {len(rows or [])} ticks"
+                return
+            reason = deeper or reason
+        st.how = (reason + "; " if reason else "") + \
+            f"no counterexample within {self.options.depth} ticks; {why}"
 
     # -- for other checks ------------------------------------------------------------
 
