@@ -360,11 +360,15 @@ class Analysis:
         # the base case of k-induction first (BMC to depth k), then k-induction, and
         # the deeper BMC only for what it does not prove: a true invariant costs no
         # deep unrolling, where z3's nonlinear queries grow fastest
+        def refuted(verdict: Verdict | None, rows: list[dict[str, Any]] | None) -> bool:
+            if verdict is Verdict.VIOLATED:
+                st.verdict, st.witness = Verdict.VIOLATED, rows
+                st.how = f"counterexample in {len(rows or [])} ticks"
+            return verdict is Verdict.VIOLATED
+
         shallow = min(self.options.induction, self.options.depth)
         verdict, rows, reason = self.find(target, shallow, accept)
-        if verdict is Verdict.VIOLATED:
-            st.verdict, st.witness = Verdict.VIOLATED, rows
-            st.how = f"counterexample in {len(rows or [])} ticks"
+        if refuted(verdict, rows):
             return
         if verdict is None:
             k, why = k_induction(self.table, self.options, self.z3ctx, p, self.proved)
@@ -379,9 +383,7 @@ class Analysis:
         if shallow < self.options.depth and not reason.startswith("solver:"):
             verdict, rows, deeper = self.find(target, self.options.depth, accept,
                                               start=shallow + 1)
-            if verdict is Verdict.VIOLATED:
-                st.verdict, st.witness = Verdict.VIOLATED, rows
-                st.how = f"counterexample in {len(rows or [])} ticks"
+            if refuted(verdict, rows):
                 return
             reason = deeper or reason
         st.how = (reason + "; " if reason else "") + \

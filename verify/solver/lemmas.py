@@ -17,14 +17,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from fractions import Fraction
 from typing import TYPE_CHECKING, Any
 
 import z3
 
 from baliza.rules.expr import Call, Expr, Name
 from baliza.rules.model import Table
-from baliza.verify.solver.numerals import rational
+from baliza.verify.solver.numerals import fraction, rational
 
 #: Relative half-width of the enclosure of a transcendental value at a constant argument.
 ENCLOSURE_REL = 1e-9
@@ -135,14 +134,6 @@ _FLOAT_FUNCS = {"sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.
                 "acos": math.acos, "atan": math.atan}
 
 
-def _numeral(t: z3.ArithRef) -> Fraction | None:
-    """The exact rational of ``t`` if it simplifies to a rational numeral."""
-    v = z3.simplify(t)
-    if z3.is_rational_value(v):
-        return Fraction(v.numerator_as_long(), v.denominator_as_long())
-    return None
-
-
 def numeral_enclosure(f: str, args: Sequence[z3.ArithRef]) -> tuple[float, float] | None:
     """An interval holding ``f`` at arguments that are rational numerals (a register
     fixed to a replayed value, say), or ``None``.
@@ -154,7 +145,7 @@ def numeral_enclosure(f: str, args: Sequence[z3.ArithRef]) -> tuple[float, float
     unbounded (the ends of the domain of ``asin``/``acos``, the poles of ``tan``)."""
     if f not in _FLOAT_FUNCS or len(args) != 1:
         return None
-    a = _numeral(args[0])
+    a = fraction(args[0])
     if a is None or abs(a) > 1e15:
         return None
     lo_x, hi_x = math.nextafter(float(a), -math.inf), math.nextafter(float(a), math.inf)

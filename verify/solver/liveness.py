@@ -292,7 +292,7 @@ def stuck_results(table: Table, an: Analysis,
             out.append(Result(
                 rid, "liveness.stuck", Verdict.PROVED, loc,
                 f"in every configuration of {st.name} allowed by the proved invariants, one "
-                f"of {len(readings) or 'any'} reading(s) within the declared ranges makes a "
+                f"of {len(readings)} reading(s) within the declared ranges makes a "
                 f"guard of {ids} hold: {st.name} is never stuck",
                 seconds=time.perf_counter() - t0))
             continue

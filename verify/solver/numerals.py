@@ -32,12 +32,20 @@ def to_float(val: Any, digits: int = 24) -> float:
     raise ValueError(f"not a numeral: {val}")
 
 
+def fraction(t: z3.ArithRef) -> Fraction | None:
+    """The exact rational of ``t`` if it simplifies to a rational numeral, else ``None``."""
+    t = z3.simplify(t)
+    if z3.is_int_value(t):
+        return Fraction(t.as_long())
+    if z3.is_rational_value(t):
+        return Fraction(t.numerator_as_long(), t.denominator_as_long())
+    return None
+
+
 def numeral(t: z3.ArithRef) -> float | None:
     """The float of ``t`` if it simplifies to a rational numeral, else ``None``."""
-    t = z3.simplify(t)
-    if z3.is_rational_value(t):
-        return to_float(t)
-    return None
+    v = fraction(t)
+    return None if v is None else float(v)
 
 
 def model_value(model: z3.ModelRef, term: z3.ExprRef) -> float:

@@ -273,10 +273,10 @@ def confirm(table: Table, inputs: Sequence[Mapping[str, float]],
     return None
 
 
-#: Replays :func:`repair` may spend on one input sequence.
+#: Replays :func:`repair_partial` may spend on one input sequence.
 REPAIR_REPLAYS = 400
 
-#: Ticks before the deviating one whose readings :func:`repair` also nudges.
+#: Ticks before the deviating one whose readings :func:`repair_partial` also nudges.
 REPAIR_LOOKBACK = 3
 
 
@@ -288,14 +288,6 @@ def _deviation(table: Table, inputs: Sequence[Mapping[str, float]],
     got = [r["state"] if "error" not in r else "!" for r in rows]
     return next((i for i, (a, b) in enumerate(zip(got, expected, strict=False)) if a != b),
                 len(inputs))
-
-
-def repair(table: Table, inputs: Sequence[Mapping[str, float]], expected: Sequence[str]
-           ) -> list[dict[str, float]] | None:
-    """See :func:`repair_partial`: its repaired sequence if the replay follows
-    ``expected`` to the end, else ``None``."""
-    seq, j = repair_partial(table, inputs, expected)
-    return seq if j >= len(seq) else None
 
 
 def repair_partial(table: Table, inputs: Sequence[Mapping[str, float]],
