@@ -35,7 +35,7 @@ COMMAND_MODULES: tuple[str, ...] = tuple(f"baliza.commands.{name}" for name in (
     "validate", "schema", "tables", "diagram",
     "check", "verify", "report", "diff",
     "sim", "manual", "drive",
-    "search", "sweep",
+    "search", "sweep", "certify",
 ))
 
 

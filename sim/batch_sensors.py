@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from baliza.sim.batch_world import BatchWorld
 from baliza.sim.protocol import BEAMS
+from baliza.sim.raycast import PARALLEL
 from baliza.sim.sensors import BEAM_ANGLES, SensorConfig, scanner_mounts
 from baliza.sim.vehicle import VehicleParams, wrap_angle_np
 
@@ -52,7 +53,7 @@ def cast_rays_lanes(origins: FloatArray, dirs: FloatArray, seg_a: FloatArray,
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (wx * ey - wy * ex) / denom
         s = (wx * uy - wy * ux) / denom
-    ok = (denom != 0) & (t >= 0) & (s >= 0) & (s <= 1)
+    ok = (np.abs(denom) > PARALLEL) & (t >= 0) & (s >= 0) & (s <= 1)
     return np.asarray(np.where(ok, t, np.inf).min(axis=0), dtype=float)
 
 
@@ -74,8 +75,7 @@ def beam_ranges_lanes(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: Ve
     formulas, so the same numbers as :func:`sim.sensors.true_ranges`, and as
     :func:`cast_rays_lanes`). Beams of one scanner share the origin terms
     (``w = a - o`` and ``cross(w, e)``), beams of one direction the
-    denominator; the ``denom != 0`` test is implied (``s = x / 0`` is never
-    in [0, 1]).
+    denominator; ``|denom| > PARALLEL`` as there (rays along an edge miss it).
 
     Returns
     -------
@@ -127,6 +127,8 @@ def beam_ranges_lanes(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: Ve
             sv /= den  # cross(w, u) / cross(u, e)
             np.greater_equal(t, 0.0, out=ok)
             np.greater_equal(sv, 0.0, out=ok2)
+            ok &= ok2
+            np.greater(np.abs(den), PARALLEL, out=ok2)
             ok &= ok2
             np.less_equal(sv, 1.0, out=ok2)
             ok &= ok2

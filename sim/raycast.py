@@ -18,6 +18,14 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 
+#: [mm] ``|cross(u, e)|`` at or below which a ray runs along an edge and misses it. A
+#: beam that is parallel to an edge up to rounding (``cos(-pi/2)`` is 6e-17, not 0)
+#: would otherwise "hit" it wherever its origin lies within 1e-14 mm of the edge's
+#: line, at a distance decided by float noise; with edges of at least 1 mm this
+#: only drops rays within 1e-9 rad of parallel.
+PARALLEL = 1e-9
+
+
 @dataclass(frozen=True)
 class Segments:
     """Edges of a set of polygons, as arrays.
@@ -110,7 +118,7 @@ def cast_rays(
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (wx * e[..., 1] - wy * e[..., 0]) / denom  # cross(w, e) / cross(u, e)
         s = (wx * uy - wy * ux) / denom  # cross(w, u) / cross(u, e)
-    ok = (denom != 0) & (t >= 0) & (s >= 0) & (s <= 1)
+    ok = (np.abs(denom) > PARALLEL) & (t >= 0) & (s >= 0) & (s <= 1)
     t = np.where(ok, t, np.inf)
     idx = np.argmin(t, axis=1)
     dist = t[np.arange(n), idx]

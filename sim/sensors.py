@@ -88,6 +88,11 @@ class LidarModel:
     accuracy_sigmas : float
         ``k`` in ``sigma = accuracy / k``: 1 reads the datasheet accuracy as
         one standard deviation, 3 as a 3-sigma bound.
+    scan_phase : float
+        Time of the first scan [s], in ``[0, 1 / scan_rate_hz)``; the scans follow
+        every period after it. The simulator scans at the first step at or after
+        a scan time, so with ``dt = 0.02`` s the phases ``0.02 m`` (m = 0..4) give
+        every timing of the steps (0: a scan at the start, the default).
     """
 
     range_min: float = 20.0
@@ -100,6 +105,7 @@ class LidarModel:
     near_accuracy: float = 10.0
     far_accuracy_rel: float = 0.01
     accuracy_sigmas: float = 1.0
+    scan_phase: float = 0.0
 
     def __post_init__(self) -> None:
         if not (0 <= self.range_min < self.range_max):
@@ -108,6 +114,9 @@ class LidarModel:
             raise ValueError("LidarModel.accuracy_sigmas must be > 0")
         if self.scan_rate_hz is not None and self.scan_rate_hz <= 0:
             raise ValueError("LidarModel.scan_rate_hz must be > 0 or None")
+        period = 0.0 if self.scan_rate_hz is None else 1.0 / self.scan_rate_hz
+        if not (self.scan_phase == 0.0 or 0.0 < self.scan_phase < period):
+            raise ValueError("LidarModel.scan_phase must be in [0, 1 / scan_rate_hz)")
 
     @property
     def n_beams(self) -> int:
@@ -391,7 +400,7 @@ class SensorSuite:
         self._pose = pose
         self._s_true = 0.0
         self._s_meas = 0.0
-        self._next_scan = 0.0
+        self._next_scan = self.config.lidar.scan_phase
         self._scan_index = 0
         self.last_scan_t = math.nan
         self.ranges = np.full(len(self._names), NO_RETURN)
@@ -417,7 +426,7 @@ class SensorSuite:
             self.last_scan_t = t
             if self._period is not None:
                 self._scan_index += 1
-                self._next_scan = self._scan_index * self._period
+                self._next_scan = self.config.lidar.scan_phase + self._scan_index * self._period
 
     @property
     def distance(self) -> float:

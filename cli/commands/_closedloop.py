@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from typing import Any
 
@@ -22,6 +23,9 @@ def add_world_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--world", action="append", default=[], metavar="KEY=VALUE",
                    help="paper-layout option: kerb_gap, start_offset, rear_misalign=DY,DPHI, "
                    "front_misalign=DY,DPHI, start_lateral [mm], start_heading [rad]")
+    p.add_argument("--scan-phase", type=float, default=0.0, metavar="S",
+                   help="time of the first laser scan [s], in [0, 0.1): the scans' timing "
+                   "against the steps")
     p.add_argument("--dt", type=float, default=0.02, help="simulator step [s]")
     p.add_argument("--t-max", type=float, default=120.0, help="time limit [s]")
     p.add_argument("--plot", metavar="FILE", help="trajectory figure (.png or .svg)")
@@ -56,6 +60,9 @@ def check_numbers(args: argparse.Namespace) -> None:
     opt.plot_file("plot", getattr(args, "plot", None))
     opt.plot_file("sensors_plot", getattr(args, "sensors_plot", None))
     opt.integer("seed", args.seed, lo=0, hi=2**63 - 1)
+    phase = getattr(args, "scan_phase", 0.0)
+    if not (math.isfinite(phase) and 0.0 <= phase < 0.1):
+        raise UsageError(f"--scan-phase must be in [0, 0.1) s, got {phase!r}")
     check_faults(args.fault)
 
 
@@ -92,7 +99,8 @@ def build_world(args: argparse.Namespace, table: Any) -> Any:
         loaded = read_scenario(args.scenario)
         return loaded.world, None, [*loaded.faults, *args.fault]
     sc = Scenario(args.d, args.p, noise=args.noise, seed=args.seed, faults=tuple(args.fault),
-                  world=extra, dt=args.dt, t_max=args.t_max)
+                  world=extra, dt=args.dt, t_max=args.t_max,
+                  scan_phase=getattr(args, "scan_phase", 0.0))
     try:
         return (paper_world(sc, vehicle_of(table) if table is not None else None), sc,
                 list(args.fault))
@@ -117,6 +125,7 @@ def run_and_report(args: argparse.Namespace, controller: Any, table: Any,
             dt=args.dt, t_max=args.t_max, noise=args.noise, seed=args.seed,
             faults=faults or None,
             acceptance=table_acceptance(table) if table is not None else None,
+            sensors=sc.sensors() if sc is not None else None,
         )
     except (ScenarioError, FaultSpecError) as exc:
         print(str(exc), file=sys.stderr)

@@ -17,6 +17,7 @@ from baliza.fsm.engine import TableController
 from baliza.rules.evaluate import compile_scalar
 from baliza.rules.model import METRICS, Table
 from baliza.sim import FinalMetrics, Outcome, Pose, VehicleParams, World, run
+from baliza.sim.sensors import LidarModel, SensorConfig
 
 
 def vehicle_of(table: Table) -> VehicleParams:
@@ -79,6 +80,13 @@ class Scenario:
     world: Mapping[str, Any] = field(default_factory=dict)
     dt: float = 0.02
     t_max: float = 120.0
+    scan_phase: float = 0.0
+
+    def sensors(self) -> SensorConfig | None:
+        """The sensor models of the run: the default ones, with the scan phase [s]."""
+        if self.scan_phase == 0.0:
+            return None
+        return SensorConfig(lidar=LidarModel(scan_phase=self.scan_phase))
 
     def replay_command(self, rules: str) -> str:
         """The exact ``baliza sim`` command that replays this scenario."""
@@ -98,6 +106,8 @@ class Scenario:
             parts += ["--dt", repr(self.dt)]
         if self.t_max != 120.0:
             parts += ["--t-max", repr(self.t_max)]
+        if self.scan_phase != 0.0:
+            parts += ["--scan-phase", repr(self.scan_phase)]
         return " ".join(shlex.quote(p) for p in parts)
 
 
@@ -148,7 +158,8 @@ def simulate(table: Table, sc: Scenario, *, record: bool = True,
         controller = TableController(table, record=record)
     return run(controller, world, vehicle=vehicle_of(table), dt=sc.dt, t_max=sc.t_max,
                noise=sc.noise, seed=sc.seed, faults=list(sc.faults) or None,
-               acceptance=table_acceptance(table), record=record, deadline=deadline)
+               acceptance=table_acceptance(table), record=record, deadline=deadline,
+               sensors=sc.sensors())
 
 
 def parse_world_options(items: Iterable[str]) -> dict[str, Any]:

@@ -1,0 +1,132 @@
+"""``baliza certify``: a proof over the closed loop, cell by cell of (d, p).
+
+Exit codes: 0 when every cell is decided and none is violated, 1 when a cell is
+violated (a replayed counterexample), 3 when some cell is unknown and none is
+violated, 2 on invalid input, 4 on an internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from typing import Any
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser(
+        "certify",
+        help="prove a verdict for every run of every (d, p) cell (the certified Fig. 9)",
+        description="Cut the (d, p) domain into cells and, for each, prove by interval "
+        "reachability of the closed loop (the table's own guards in interval arithmetic, "
+        "exact-arc enclosures, laser readings bounded from the pose) a verdict for every run "
+        "that starts in it: every d and p of the cell, every start in --start, every scan "
+        "phase; noise-free sensors. Verdicts: parks, parks-short, refuses, safe, violated "
+        "(with a replayed reference run), unknown (with the reason). Exit 1 on a violated "
+        "cell, 3 on an unknown one, else 0.",
+    )
+    p.add_argument("rules", metavar="RULES", help="rule file or bundled table name")
+    p.add_argument("--d", metavar="A:B", help="lateral distances [mm] (default: 0.15 W to "
+                   "0.40 W, section 5)")
+    p.add_argument("--p", metavar="A:B", help="gap lengths [mm] (default: p_min to 2 L)")
+    p.add_argument("--cell", type=float, default=10.0, metavar="MM",
+                   help="side of the first cells [mm]")
+    p.add_argument("--min-cell", type=float, default=2.5, metavar="MM",
+                   help="smallest side a cell is split to [mm]")
+    p.add_argument("--start", metavar="A:B", default="239:241",
+                   help="start positions: the moving car's front bumper this far ahead of the "
+                   "rear car's rear bumper [mm] (the sim default is 240)")
+    p.add_argument("--budget", type=int, default=5000, metavar="CELLS",
+                   help="most cells analysed (splits included); the rest is unknown")
+    p.add_argument("--witness-runs", type=int, default=6, metavar="N",
+                   help="reference runs tried in a cell whose contact stays possible")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes (default: the CPU count)")
+    p.add_argument("--backend", choices=("local", "dask"), default="local",
+                   help="local worker processes or a Dask cluster")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="Dask scheduler address (default: a LocalCluster)")
+    p.add_argument("--json", action="store_true", help="the whole certificate as JSON")
+    p.add_argument("--sarif", metavar="FILE", help="violated and unknown cells as SARIF 2.1.0")
+    p.add_argument("--plot", metavar="FILE", help="the verdict map with the verifier's p*(d)")
+    p.set_defaults(func=cmd_certify)
+
+
+def _range(text: str | None, what: str) -> tuple[float, float] | None:
+    from baliza.main import UsageError
+
+    if text is None:
+        return None
+    parts = text.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        lo, hi = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise UsageError(f"--{what} must be A:B (numbers), got {text!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise UsageError(f"--{what}: A and B must be finite with A < B")
+    if what in ("d", "p") and lo <= 0:
+        raise UsageError(f"--{what} values must be positive")
+    return lo, hi
+
+
+def _check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, float]]:
+    from baliza.commands import _options as opt
+    from baliza.main import UsageError
+
+    d, p = _range(args.d, "d"), _range(args.p, "p")
+    start = _range(args.start, "start")
+    assert start is not None
+    opt.number("cell", args.cell, positive=True, hi=10_000.0)
+    opt.number("min_cell", args.min_cell, positive=True, hi=10_000.0)
+    if args.min_cell > args.cell:
+        raise UsageError("--min-cell must not exceed --cell")
+    opt.integer("budget", args.budget, lo=1, hi=10_000_000)
+    opt.integer("witness_runs", args.witness_runs, lo=0, hi=10_000)
+    opt.integer("workers", args.workers, lo=1, hi=1024)
+    opt.plot_file("plot", args.plot)
+    opt.output_file("sarif", args.sarif)
+    if args.scheduler and args.backend != "dask":
+        raise UsageError("--scheduler needs --backend dask")
+    return d, p, start
+
+
+def cmd_certify(args: argparse.Namespace) -> int:
+    from baliza.rules import load
+    from baliza.verify.certify.cells import CertifySpec, certify, dask_runner, local_runner
+
+    d, p, start = _check(args)
+    table = load(args.rules)
+    c = table.constants
+    if d is None:
+        d = (0.15 * c["W"], 0.40 * c["W"])
+    if p is None:
+        p = (float(c.get("p_min", c["L"])), 2 * c["L"])
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    spec = CertifySpec(args.rules, d, p, cell=args.cell, min_cell=args.min_cell, start=start,
+                       budget=args.budget, witness_runs=args.witness_runs)
+    runner = (dask_runner(args.scheduler, workers) if args.backend == "dask"
+              else local_runner(workers))
+    result = certify(spec, table, runner=runner, workers=workers)
+    if args.plot:
+        from baliza.verify.certify.plot import plot_certificate
+
+        plot_certificate(result, args.plot, table)
+    if args.sarif:
+        from baliza.verify.certify.report import sarif
+
+        with open(args.sarif, "w", encoding="utf-8") as fh:
+            json.dump(sarif(result), fh, indent=2)
+    if args.json:
+        print(json.dumps(result.to_json(), indent=2))
+    else:
+        from baliza.verify.certify.report import summary
+
+        print(summary(result, table))
+        if args.plot:
+            print(f"map: {args.plot}")
+    sys.stdout.flush()
+    return result.exit_code()

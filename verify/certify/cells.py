@@ -1,0 +1,400 @@
+"""The certificate over (d, p): cells, verdicts, refinement, counterexamples.
+
+The domain is cut into square cells; :func:`verify.certify.reach.reach` tells
+what may happen in each (every d and p of the cell, every start in the start
+range, every scan phase). A cell is
+
+* ``parks``: every run parks, no contact, no controller error, and every
+  acceptance criterion holds for every final pose;
+* ``parks-short``: every run parks without contact or error, some criterion may
+  fail (its worst case is reported);
+* ``refuses``: every run drives on to the end of the road without contact;
+* ``safe``: no run touches anything or errs, the outcomes are mixed;
+* ``violated``: a concrete run of the reference simulator inside the cell touched
+  an obstacle or failed, with the ``baliza sim`` command that replays it;
+* ``unknown``: a contact or error could not be excluded, none was found, and the
+  cell is at ``min_cell`` or the budget ran out.
+
+Undecided and mixed cells are split in four (down to ``min_cell``) and analysed
+again.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from baliza.rules.interval import Interval
+from baliza.rules.model import Table
+from baliza.verify.certify.reach import CellFacts, ReachConfig, reach
+
+VERDICTS: tuple[str, ...] = ("parks", "parks-short", "refuses", "safe", "violated", "unknown")
+
+Box = tuple[float, float, float, float]  # d0, d1, p0, p1 [mm]
+
+
+@dataclass(frozen=True)
+class CertifySpec:
+    """What to certify.
+
+    Attributes
+    ----------
+    rules : str
+        Rule file or bundled table name.
+    d, p : (float, float)
+        The domain [mm].
+    cell, min_cell : float
+        Side of the first cells and of the smallest after splitting [mm].
+    start : (float, float)
+        Range of the start position: how far the moving car's front bumper starts
+        ahead of the rear car's rear bumper [mm] (``start_offset`` of the paper
+        layout; the default of ``baliza sim`` is 240).
+    phases : tuple of int
+        Scan-phase indices m: the first scan at step m (``--scan-phase 0.02 m``).
+    budget : int
+        Most cells analysed in all (splits included).
+    witness_runs : int
+        Reference-simulator runs tried in each cell whose contact stays possible.
+    dt, t_max : float
+        Simulator step and time limit [s].
+    chunk : int
+        Cells per reach batch.
+    """
+
+    rules: str
+    d: tuple[float, float]
+    p: tuple[float, float]
+    cell: float = 10.0
+    min_cell: float = 2.5
+    start: tuple[float, float] = (239.0, 241.0)
+    phases: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
+    budget: int = 5000
+    witness_runs: int = 6
+    dt: float = 0.02
+    t_max: float = 120.0
+    chunk: int = 400
+
+    def reach_config(self) -> ReachConfig:
+        """The closed loop of the spec."""
+        return ReachConfig(dt=self.dt, t_max=self.t_max, phases=self.phases)
+
+
+@dataclass
+class CellVerdict:
+    """One decided (or undecided) cell.
+
+    Attributes
+    ----------
+    box : (d0, d1, p0, p1)
+        The cell [mm].
+    verdict : str
+        One of :data:`VERDICTS`.
+    reason : str
+        Why (what was proved, what could not be excluded).
+    worst : dict
+        For ``parks`` and ``parks-short``: each acceptance criterion's metrics as
+        ``[lo, hi]`` over every final pose of the cell, and whether it may fail.
+    witness : dict or None
+        For ``violated``: the run (d, p, start, phase, outcome) and its replay command.
+    """
+
+    box: Box
+    verdict: str
+    reason: str
+    worst: dict[str, Any] = field(default_factory=dict)
+    witness: dict[str, Any] | None = None
+
+    @property
+    def area(self) -> float:
+        """[mm^2]"""
+        d0, d1, p0, p1 = self.box
+        return (d1 - d0) * (p1 - p0)
+
+    def to_json(self) -> dict[str, Any]:
+        d0, d1, p0, p1 = self.box
+        return {"d_mm": [d0, d1], "p_mm": [p0, p1], "verdict": self.verdict,
+                "reason": self.reason, "worst": self.worst, "witness": self.witness}
+
+
+@dataclass
+class CertifyResult:
+    """Every cell with its verdict, and how long it took."""
+
+    spec: CertifySpec
+    table_id: str
+    cells: list[CellVerdict]
+    seconds: float
+    analysed: int
+    notes: list[str] = field(default_factory=list)
+
+    def counts(self) -> dict[str, int]:
+        """Cells per verdict."""
+        return {v: sum(1 for c in self.cells if c.verdict == v) for v in VERDICTS}
+
+    def areas(self) -> dict[str, float]:
+        """Area per verdict [mm^2]."""
+        return {v: sum(c.area for c in self.cells if c.verdict == v) for v in VERDICTS}
+
+    def decided_fraction(self) -> float:
+        """Share of the domain's area with a verdict other than ``unknown``."""
+        total = sum(c.area for c in self.cells)
+        return 1.0 - self.areas()["unknown"] / total if total else 0.0
+
+    def exit_code(self) -> int:
+        """1 when a cell is violated, 3 when one is unknown (and none violated), else 0."""
+        counts = self.counts()
+        if counts["violated"]:
+            return 1
+        if counts["unknown"]:
+            return 3
+        return 0
+
+    def to_json(self) -> dict[str, Any]:
+        s = self.spec
+        return {
+            "table": self.table_id, "rules": s.rules,
+            "domain": {"d_mm": list(s.d), "p_mm": list(s.p)},
+            "cell_mm": s.cell, "min_cell_mm": s.min_cell,
+            "start_offset_mm": list(s.start),
+            "scan_phases_s": [round(m * s.dt, 12) for m in s.phases],
+            "noise": False, "dt_s": s.dt, "t_max_s": s.t_max,
+            "seconds": self.seconds, "cells_analysed": self.analysed,
+            "counts": self.counts(),
+            "area_mm2": self.areas(), "decided_fraction": self.decided_fraction(),
+            "exit_code": self.exit_code(), "notes": list(self.notes),
+            "cells": [c.to_json() for c in self.cells],
+        }
+
+
+# ------------------------------------------------------------------ analysis
+def analyse_chunk(spec: CertifySpec, boxes: Sequence[Box]) -> list[dict[str, Any]]:
+    """The reach facts of ``boxes`` as plain dicts (picklable: a worker's job)."""
+    from baliza.verify.sweep.grid import _table
+
+    table = _table(spec.rules)
+    b = np.asarray(boxes, dtype=float).reshape(-1, 4)
+    n = b.shape[0]
+    facts = reach(table, Interval.of(b[:, 0], b[:, 1]), Interval.of(b[:, 2], b[:, 3]),
+                  Interval.of(np.full(n, spec.start[0]), np.full(n, spec.start[1])),
+                  spec.reach_config())
+    return [_facts_row(facts, i) for i in range(n)]
+
+
+def _facts_row(f: CellFacts, i: int) -> dict[str, Any]:
+    return {
+        "collide": bool(f.may_collide[i]), "error": bool(f.may_error[i]),
+        "parked": bool(f.may_parked[i]), "refused": bool(f.may_refused[i]),
+        "timeout": bool(f.may_timeout[i]), "gave_up": bool(f.gave_up[i]),
+        "crit_fail": {k: bool(v[i]) for k, v in f.crit_may_fail.items()},
+        "crit_pass": {k: bool(v[i]) for k, v in f.crit_may_pass.items()},
+        "metrics": {k: [float(f.metric_lo[k][i]), float(f.metric_hi[k][i])]
+                    for k in f.metric_lo},
+        "contact": [k for k, v in f.contact.items() if v[i]],
+        "notes": list(f.notes),
+    }
+
+
+def classify(row: dict[str, Any], table: Table) -> tuple[str | None, str, bool]:
+    """``(verdict or None, reason, worth splitting)`` of one cell's facts.
+
+    ``None``: a contact or error is possible (split, or try it concretely).
+    """
+    if row["gave_up"]:
+        return None, "the reach gave up (too many branches: " + "; ".join(row["notes"]) + ")", \
+            True
+    if row["collide"] or row["error"]:
+        what = []
+        if row["collide"]:
+            what.append("a contact with " + ", ".join(row["contact"]))
+        if row["error"]:
+            what.append("a controller error")
+        return None, " and ".join(what) + " not excluded", True
+    outcomes = [k for k in ("parked", "refused", "timeout") if row[k]]
+    if outcomes == ["parked"]:
+        failing = [k for k, v in row["crit_fail"].items() if v]
+        if not failing:
+            return "parks", "every run parks without contact and meets every criterion", False
+        return ("parks-short", "every run parks without contact; may miss "
+                + ", ".join(failing), False)
+    if outcomes == ["refused"]:
+        return "refuses", "every run drives to the end of the road without contact", False
+    if not outcomes:
+        return "safe", "no run reaches an end within the analysis (none touches or errs)", False
+    return "safe", "no run touches anything or errs; outcomes " + ", ".join(outcomes), True
+
+
+def worst_case(row: dict[str, Any], table: Table) -> dict[str, Any]:
+    """Per criterion: whether it may fail, and the metrics it reads as [lo, hi]."""
+    out: dict[str, Any] = {}
+    for c in table.acceptance:
+        names = sorted(c.expr.names() & set(row["metrics"]))
+        out[c.id] = {"may_fail": row["crit_fail"].get(c.id, False),
+                     "metrics": {n: row["metrics"][n] for n in names}}
+    return out
+
+
+def split(box: Box, min_cell: float) -> list[Box]:
+    """The four (or two) halves of ``box`` no smaller than ``min_cell`` [mm]; ``[]`` when
+    neither side can be halved."""
+    d0, d1, p0, p1 = box
+    dd = [(d0, (d0 + d1) / 2), ((d0 + d1) / 2, d1)] if (d1 - d0) / 2 >= min_cell - 1e-9 \
+        else [(d0, d1)]
+    pp = [(p0, (p0 + p1) / 2), ((p0 + p1) / 2, p1)] if (p1 - p0) / 2 >= min_cell - 1e-9 \
+        else [(p0, p1)]
+    if len(dd) == 1 and len(pp) == 1:
+        return []
+    return [(a, b, c, e) for a, b in dd for c, e in pp]
+
+
+def grid(spec: CertifySpec) -> list[Box]:
+    """The first cells: squares of ``spec.cell`` over the domain (the last ones clipped)."""
+
+    def edges(lo: float, hi: float) -> list[float]:
+        n = max(1, math.ceil((hi - lo) / spec.cell - 1e-9))
+        return [lo + i * spec.cell for i in range(n)] + [hi]
+
+    de, pe = edges(*spec.d), edges(*spec.p)
+    return [(de[i], de[i + 1], pe[j], pe[j + 1])
+            for i in range(len(de) - 1) for j in range(len(pe) - 1)]
+
+
+# ------------------------------------------------------------------ counterexamples
+def find_witness(spec: CertifySpec, table: Table, box: Box, seed: int) -> dict[str, Any] | None:
+    """Reference-simulator runs inside ``box`` (centre first, then seeded random points,
+    the scan phases in turn); the first that collides or errs, or ``None``."""
+    from baliza.verify.closedloop.world import Scenario, simulate
+
+    rng = np.random.default_rng(seed)
+    d0, d1, p0, p1 = box
+    s0, s1 = spec.start
+    for k in range(spec.witness_runs):
+        if k == 0:
+            d, p, o = (d0 + d1) / 2, (p0 + p1) / 2, (s0 + s1) / 2
+        else:
+            d, p, o = (float(rng.uniform(d0, d1)), float(rng.uniform(p0, p1)),
+                       float(rng.uniform(s0, s1)))
+        m = spec.phases[k % len(spec.phases)]
+        sc = Scenario(float(d), float(p), world={"start_offset": float(o)}, dt=spec.dt,
+                      t_max=spec.t_max, scan_phase=round(m * spec.dt, 12))
+        out = simulate(table, sc, record=False)
+        if out.kind in ("collision", "controller_error"):
+            w = {"d_mm": sc.d, "p_mm": sc.p, "start_offset_mm": float(o),
+                 "scan_phase_s": sc.scan_phase, "outcome": out.kind,
+                 "replay": sc.replay_command(spec.rules)}
+            if out.collision is not None:
+                w["obstacle"] = out.collision.obstacle
+                w["time_s"] = out.collision.t
+                w["state"] = out.collision.state
+            if out.error:
+                w["error"] = out.error
+            return w
+    return None
+
+
+# ------------------------------------------------------------------ the driver
+Runner = Callable[[CertifySpec, list[list[Box]]], Iterator[list[dict[str, Any]]]]
+
+
+def local_runner(workers: int) -> Runner:
+    """Chunks on ``workers`` local processes (in this process for ``workers <= 1``)."""
+
+    def run(spec: CertifySpec, chunks: list[list[Box]]) -> Iterator[list[dict[str, Any]]]:
+        if workers <= 1 or len(chunks) <= 1:
+            for ch in chunks:
+                yield analyse_chunk(spec, ch)
+            return
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            yield from pool.map(analyse_chunk, [spec] * len(chunks), chunks)
+
+    return run
+
+
+def dask_runner(scheduler: str | None, workers: int, connect_timeout: float = 10.0) -> Runner:
+    """Chunks on a Dask cluster (a new ``LocalCluster`` without ``scheduler``)."""
+    from distributed import Client, LocalCluster
+
+    from baliza.verify.sweep.executors import _connect
+
+    if scheduler is not None:
+        _connect(Client, scheduler, connect_timeout).close()
+
+    def run(spec: CertifySpec, chunks: list[list[Box]]) -> Iterator[list[dict[str, Any]]]:
+        cluster: Any = None
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=max(1, workers), processes=True,
+                                   threads_per_worker=1, dashboard_address=None)
+            client = Client(cluster)
+        else:
+            client = _connect(Client, scheduler, connect_timeout)
+        try:
+            futures = [client.submit(analyse_chunk, spec, ch, pure=False) for ch in chunks]
+            for fut in futures:  # in order: the result does not depend on the cluster
+                yield fut.result()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+    return run
+
+
+def _chunks(boxes: list[Box], size: int, workers: int) -> list[list[Box]]:
+    per = max(1, min(size, math.ceil(len(boxes) / max(1, workers))))
+    return [boxes[i:i + per] for i in range(0, len(boxes), per)]
+
+
+def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
+            workers: int = 1) -> CertifyResult:
+    """Certify ``table`` over ``spec``'s domain: every cell gets a verdict.
+
+    Returns
+    -------
+    CertifyResult
+    """
+    t0 = time.perf_counter()
+    run = runner if runner is not None else local_runner(workers)
+    todo = grid(spec)
+    done: list[CellVerdict] = []
+    to_try: list[tuple[Box, str]] = []
+    analysed = 0
+    notes: list[str] = []
+    while todo:
+        room = spec.budget - analysed
+        if room <= 0:
+            done.extend(CellVerdict(b, "unknown", "the budget of "
+                                    f"{spec.budget} analysed cells ran out") for b in todo)
+            notes.append(f"budget exhausted with {len(todo)} cells left")
+            break
+        batch, rest = todo[:room], todo[room:]
+        rows: list[dict[str, Any]] = []
+        for part in run(spec, _chunks(batch, spec.chunk, workers)):
+            rows.extend(part)
+        analysed += len(batch)
+        todo = list(rest)
+        for box, row in zip(batch, rows, strict=True):
+            verdict, reason, refine = classify(row, table)
+            halves = split(box, spec.min_cell) if refine else []
+            if halves:
+                todo.extend(halves)
+            elif verdict is None:
+                to_try.append((box, reason))
+            else:
+                worst = worst_case(row, table) if verdict in ("parks", "parks-short") else {}
+                done.append(CellVerdict(box, verdict, reason, worst))
+    for i, (box, reason) in enumerate(to_try):
+        w = find_witness(spec, table, box, seed=i)
+        if w is not None:
+            done.append(CellVerdict(box, "violated", f"{w['outcome']} in a reference run "
+                                    f"({reason} by the analysis)", witness=w))
+        else:
+            done.append(CellVerdict(box, "unknown", f"{reason} at the {spec.min_cell:g} mm "
+                                    f"cell; {spec.witness_runs} reference runs found none"))
+    done.sort(key=lambda c: c.box)
+    return CertifyResult(spec, table.id, done, time.perf_counter() - t0, analysed, notes)

@@ -1,0 +1,691 @@
+"""Tick-by-tick reachability of the closed loop over cells: the certificate's engine.
+
+The rule table is run by its own parsed expressions (the interval backend,
+:mod:`rules.interval`), tick by tick as :func:`sim.loop.run` runs it, on
+*lanes*: each lane is a set of runs of one cell and one scan-phase index, held
+as a box (pose, odometer, registers, held laser readings) together with a
+controller state. Per simulator step:
+
+1. the controller tick: the guards of the lane's state are evaluated three-valued
+   in priority order; a guard that is *maybe* splits the lane into "fires at this
+   tick" and "not yet" (each narrowed by the guard: a held laser reading that
+   made the guard true stays so until the next scan); assignments and outputs
+   are evaluated on the narrowed boxes; a lane entering a final state ends
+   ``parked`` and its final pose is judged by the table's acceptance criteria;
+2. the exact-arc step of the bicycle model on the box, the body swept over the
+   step checked against every obstacle (:func:`geometry.may_touch`);
+3. the odometer, the laser scan when the lane's phase says one is due
+   (:func:`geometry.beam_range`), and the end of the road (``refused``).
+
+Lanes of the same cell, phase and state are then joined (the hull of their
+boxes), so the number of lanes stays bounded by cells x phases x states.
+
+Every lane box holds every run it stands for, so what no lane reaches no run
+reaches: a cell with no possible contact and no possible controller error is
+proved free of both, for every (d, p) in it, every start in the start range and
+every scan phase index. Anything else is only *possible*; the cell is split or
+tried concretely (:mod:`verify.certify.cells`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from baliza.rules import interval as iv
+from baliza.rules.expr import Binary, BoolOp, Compare, Expr, Name, Unary
+from baliza.rules.interval import Bool3, Interval, compile_interval
+from baliza.rules.model import METRICS, Table
+from baliza.sim.protocol import BEAMS
+from baliza.sim.sensors import BEAM_ANGLES, LidarModel, scanner_mounts
+from baliza.sim.vehicle import VehicleParams
+from baliza.verify.certify import geometry as geo
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.intp]
+
+OBSTACLES = ("rear_car", "front_car", "kerb")
+
+
+@dataclass(frozen=True)
+class ReachConfig:
+    """The closed loop the certificate is about (the defaults of ``baliza sim``).
+
+    Attributes
+    ----------
+    dt : float
+        Simulator step [s]; the controller ticks every step.
+    t_max : float
+        Simulated time limit [s].
+    phases : tuple of int
+        Scan-phase indices: the first laser scan at step m (t = m dt), then every
+        ``scan_steps`` steps.
+    kerb_gap, kerb_depth : float
+        Paper layout [mm].
+    max_lanes : int
+        Lanes alive at once beyond which the reach gives up (the cells then unknown).
+    slices : int
+        At every scan a lane is cut into this many lanes along x, so that a reading
+        (and the guard it decides) is enclosed over a finer box.
+    """
+
+    dt: float = 0.02
+    t_max: float = 120.0
+    phases: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
+    kerb_gap: float = 50.0
+    kerb_depth: float = 150.0
+    max_lanes: int = 400_000
+    slices: int = 6
+    lidar: LidarModel = field(default_factory=LidarModel)
+
+    @property
+    def scan_steps(self) -> int:
+        """Simulator steps per laser scan (the scan period must be a multiple of dt)."""
+        period = 1.0 / float(self.lidar.scan_rate_hz or 1.0 / self.dt)
+        n = round(period / self.dt)
+        if n < 1 or abs(n * self.dt - period) > 1e-12:
+            raise ValueError("the certificate needs a scan period that is a multiple of dt")
+        return int(n)
+
+
+@dataclass
+class CellFacts:
+    """What the reach found possible, per cell (arrays of length n_cells).
+
+    ``may_*`` flags: some run of the cell may end so (or may err, may touch).
+    ``metric_lo/hi``: the hull of the final metrics over the parked runs.
+    ``crit_may_fail/pass``: some parked run may miss / may meet the criterion.
+    """
+
+    n: int
+    may_collide: BoolArray
+    may_error: BoolArray
+    may_parked: BoolArray
+    may_refused: BoolArray
+    may_timeout: BoolArray
+    gave_up: BoolArray
+    crit_may_fail: dict[str, BoolArray]
+    crit_may_pass: dict[str, BoolArray]
+    metric_lo: dict[str, FloatArray]
+    metric_hi: dict[str, FloatArray]
+    contact: dict[str, BoolArray]
+    notes: list[str] = field(default_factory=list)
+
+    @staticmethod
+    def empty(n: int, criteria: list[str]) -> CellFacts:
+        z = np.zeros(n, dtype=bool)
+        return CellFacts(
+            n, z.copy(), z.copy(), z.copy(), z.copy(), z.copy(), z.copy(),
+            {c: z.copy() for c in criteria},
+            {c: z.copy() for c in criteria},
+            {m: np.full(n, np.inf) for m in METRICS},
+            {m: np.full(n, -np.inf) for m in METRICS},
+            {o: z.copy() for o in OBSTACLES},
+        )
+
+
+class _Lanes:
+    """Columns of lane data: ints ``cell ph st`` and float/bool columns."""
+
+    def __init__(self, cols: dict[str, NDArray[Any]]) -> None:
+        self.cols = cols
+
+    def __len__(self) -> int:
+        return int(self.cols["cell"].shape[0])
+
+    def take(self, idx: NDArray[Any]) -> _Lanes:
+        return _Lanes({k: v[idx] for k, v in self.cols.items()})
+
+    def iv(self, name: str) -> Interval:
+        return Interval(self.cols[name + "_lo"], self.cols[name + "_hi"])
+
+    def set_iv(self, name: str, v: Interval) -> None:
+        n = len(self)
+        self.cols[name + "_lo"] = np.broadcast_to(np.asarray(v.lo, dtype=float), (n,)).copy()
+        self.cols[name + "_hi"] = np.broadcast_to(np.asarray(v.hi, dtype=float), (n,)).copy()
+
+    @staticmethod
+    def concat(parts: list[_Lanes]) -> _Lanes:
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            raise ValueError("no lanes")
+        keys = parts[0].cols.keys()
+        return _Lanes({k: np.concatenate([p.cols[k] for p in parts]) for k in keys})
+
+    def merge(self) -> _Lanes:
+        """Join the lanes of equal cell, phase, state and registers: the hull of their
+        poses and readings (lanes that latched different values stay apart)."""
+        c = self.cols
+        key = (c["cell"].astype(np.int64) * 64 + c["ph"]) * 256 + c["st"]
+        regs = [c[k] for k in sorted(c) if k.startswith("r_")]
+        order = np.lexsort([*regs[::-1], key])
+        ks = key[order]
+        change = ks[1:] != ks[:-1]
+        for r in regs:
+            rs = r[order]
+            change |= rs[1:] != rs[:-1]
+        starts = np.flatnonzero(np.r_[True, change])
+        if starts.size == ks.size:
+            return self
+        out: dict[str, NDArray[Any]] = {}
+        for k, v in c.items():
+            vs = v[order]
+            if k.endswith("_lo"):
+                out[k] = np.minimum.reduceat(vs, starts)
+            elif k.endswith("_hi"):
+                out[k] = np.maximum.reduceat(vs, starts)
+            elif v.dtype == bool:
+                out[k] = np.logical_or.reduceat(vs, starts)
+            else:
+                out[k] = vs[starts]
+        return _Lanes(out)
+
+
+def _narrow(e: Expr, target: Interval, env: dict[str, Interval], names: set[str],
+            out: dict[str, Interval]) -> None:
+    """Narrow the lane variables ``names`` in ``out`` so that ``e`` can lie in ``target``
+    (backward propagation through ``+ - neg``; other nodes are left alone)."""
+    slack = 1e-9
+    if isinstance(e, Name):
+        if e.id in names:
+            cur = out.get(e.id, env[e.id])
+            lo = np.maximum(cur.lo, target.lo - slack - 1e-12 * np.abs(target.lo))
+            hi = np.minimum(cur.hi, target.hi + slack + 1e-12 * np.abs(target.hi))
+            out[e.id] = Interval(np.asarray(lo), np.asarray(hi))
+        return
+    if isinstance(e, Unary) and e.op == "-":
+        _narrow(e.operand, -target, env, names, out)
+        return
+    if isinstance(e, Binary) and e.op in ("+", "-"):
+        fl, fr = compile_interval(e.left), compile_interval(e.right)
+        lv, _ = fl(env)
+        rv, _ = fr(env)
+        assert isinstance(lv, Interval) and isinstance(rv, Interval)
+        if e.op == "+":
+            _narrow(e.left, target - rv, env, names, out)
+            _narrow(e.right, target - lv, env, names, out)
+        else:
+            _narrow(e.left, target + rv, env, names, out)
+            _narrow(e.right, lv - target, env, names, out)
+
+
+def narrow_guard(e: Expr, want: bool, env: dict[str, Interval], names: set[str]
+                 ) -> dict[str, Interval]:
+    """Intervals of the lane variables ``names`` narrowed by ``e`` being ``want``.
+
+    Sound: every float assignment inside ``env`` under which the scalar backend
+    gives ``e == want`` lies inside the result (comparisons are narrowed with a
+    slack that covers the rounding of the scalar arithmetic).
+    """
+    out: dict[str, Interval] = {}
+    if isinstance(e, Unary) and e.op == "not":
+        return narrow_guard(e.operand, not want, env, names)
+    if isinstance(e, BoolOp):
+        if (e.op == "and") == want:  # all of them hold (and/true) or fail (or/false)
+            for v in e.values:
+                sub = narrow_guard(v, want, {**env, **out}, names)
+                out.update(sub)
+        return out
+    if not isinstance(e, Compare) or e.op in ("==", "!="):
+        return out
+    op = e.op if want else {"<": ">=", "<=": ">", ">": "<=", ">=": "<"}[e.op]
+    fl, fr = compile_interval(e.left), compile_interval(e.right)
+    lv, _ = fl(env)
+    rv, _ = fr(env)
+    assert isinstance(lv, Interval) and isinstance(rv, Interval)
+    shape = np.broadcast(lv.lo, rv.lo).shape
+    inf = np.full(shape, np.inf)
+
+    def full(a: Any) -> FloatArray:
+        return np.broadcast_to(np.asarray(a, dtype=float), shape).copy()
+
+    if op in ("<", "<="):   # left <= right
+        _narrow(e.left, Interval(-inf, full(rv.hi)), env, names, out)
+        _narrow(e.right, Interval(full(lv.lo), inf), {**env, **out}, names, out)
+    else:                   # left >= right
+        _narrow(e.left, Interval(full(rv.lo), inf), env, names, out)
+        _narrow(e.right, Interval(-inf, full(lv.hi)), {**env, **out}, names, out)
+    return out
+
+
+class _Compiled:
+    """The table's expressions in the interval backend, compiled once."""
+
+    def __init__(self, table: Table) -> None:
+        self.table = table
+        self.states = [s.name for s in table.states]
+        self.code = {n: i for i, n in enumerate(self.states)}
+        self.finals = {self.code[s.name] for s in table.states if s.final}
+        self.regs = [r.name for r in table.registers]
+        inputs = {i.name for i in table.inputs}
+        self.domains = {i.name: (i.lo, i.hi) for i in table.inputs}
+        unknown = inputs - set(BEAMS) - {"heading", "odometer"}
+        if unknown:
+            raise ValueError(f"the certificate knows no input {', '.join(sorted(unknown))}")
+        read: set[str] = set()
+        for tr in table.transitions:
+            read |= tr.guard.names()
+            for a in tr.assignments:
+                read |= a.expr.names()
+        for s in table.states:
+            for o in s.outputs.values():
+                read |= o.names()
+        self.beams = [b for b in BEAMS if b in read and b in inputs]
+        self.trans: dict[int, list[tuple[Any, ...]]] = {}
+        for s in table.states:
+            lst = []
+            for tr in table.outgoing(s.name):
+                reads = tr.guard.names() | {n for a in tr.assignments for n in a.expr.names()}
+                lst.append((tr, compile_interval(tr.guard),
+                            [(a.register, compile_interval(a.expr)) for a in tr.assignments],
+                            sorted(reads & set(self.beams)), self.code[tr.target]))
+            self.trans[self.code[s.name]] = lst
+        self.outputs = {self.code[s.name]: (compile_interval(s.outputs["speed"]),
+                                            compile_interval(s.outputs["steer"]),
+                                            s.outputs["speed"].names() | s.outputs["steer"].names())
+                        for s in table.states}
+        self.criteria = [(c.id, compile_interval(c.expr)) for c in table.acceptance]
+        self.constants = {k: Interval.point(v) for k, v in table.constants.items()}
+
+
+def _wrap(phi: Interval) -> Interval:
+    """Enclosure of :func:`sim.vehicle.wrap_angle` (identity up to rounding inside
+    (-pi, pi); the full circle where the box may wrap)."""
+    ok = (phi.lo > -math.pi + 1e-6) & (phi.hi < math.pi - 1e-6)
+    lo = np.where(ok, phi.lo - 8e-16 - 4e-16 * np.abs(phi.lo), -math.pi)
+    hi = np.where(ok, phi.hi + 8e-16 + 4e-16 * np.abs(phi.hi), math.pi)
+    return Interval(np.asarray(lo), np.asarray(hi))
+
+
+def reach(table: Table, d: Interval, p: Interval, start: Interval,
+          cfg: ReachConfig | None = None) -> CellFacts:
+    """Run the closed loop of ``table`` on every cell ``d x p`` [mm] with the moving car's
+    front bumper starting ``start`` [mm] ahead of the rear car's rear bumper (the
+    ``start_offset`` of :meth:`sim.world.World.paper`), for every scan phase of
+    ``cfg.phases``; noise-free sensors, straight start on the centreline.
+
+    Returns
+    -------
+    CellFacts
+        What may happen in each cell.
+    """
+    cfg = cfg if cfg is not None else ReachConfig()
+    comp = _Compiled(table)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        # infinite bounds are part of the arithmetic (a possibly parallel beam)
+        return _Reach(comp, d, p, start, cfg).run()
+
+
+class _Reach:
+    def __init__(self, comp: _Compiled, d: Interval, p: Interval, start: Interval,
+                 cfg: ReachConfig) -> None:
+        self.comp, self.cfg = comp, cfg
+        c = comp.table.constants
+        self.veh = VehicleParams(W=c["W"], L=c["L"], l=c["l"], b=c["b"],
+                                 theta_max=c["theta_max"], v_max=c.get("v_max", 500.0))
+        v = self.veh
+        n = int(np.asarray(d.lo).shape[0])
+        self.n = n
+        self.facts = CellFacts.empty(n, [cid for cid, _ in comp.criteria])
+        # the start pose of World.paper: ((-p - L) + off) - (L - b), y = 0, phi = 0
+        self.x0 = ((-p - Interval.point(v.L)) + start) - Interval.point(v.L - v.b)
+        x_end = 2 * v.L
+        kerb_lo = Interval(np.minimum(self.x0.lo - v.L, (-p - Interval.point(v.L)).lo) - 2000.0,
+                           np.maximum(self.x0.hi - v.L, (-p - Interval.point(v.L)).hi) - 2000.0)
+        self.x_end = x_end
+        self.obst = geo.paper_obstacles(d, p, v.W, v.L, cfg.kerb_gap, cfg.kerb_depth,
+                                        kerb_lo, max(x_end, v.L) + 2000.0)
+        self.obst = {k: geo.Rect(*(Interval(np.broadcast_to(q.lo, (n,)).copy(),
+                                            np.broadcast_to(q.hi, (n,)).copy())
+                                   for q in (r.x0, r.x1, r.y0, r.y1)))
+                     for k, r in self.obst.items()}
+        self.row_y = -(Interval.point(v.W) + d)
+        self.mounts = scanner_mounts(v)
+        self.steps = cfg.scan_steps
+        self.trace: list[tuple[int, dict[str, int]]] | None = None
+
+    # -- lanes -------------------------------------------------------------
+    def initial(self) -> _Lanes:
+        comp, cfg = self.comp, self.cfg
+        phases = np.asarray(cfg.phases, dtype=np.intp)
+        cell = np.repeat(np.arange(self.n), phases.size)
+        ph = np.tile(phases, self.n)
+        m = cell.size
+        cols: dict[str, NDArray[Any]] = {
+            "cell": cell, "ph": ph,
+            "st": np.full(m, comp.code[comp.table.initial.name], dtype=np.intp),
+        }
+        lanes = _Lanes(cols)
+        lanes.set_iv("x", self.x0.take(cell))
+        lanes.set_iv("y", Interval.point(np.zeros(m)))
+        lanes.set_iv("phi", Interval.point(np.zeros(m)))
+        lanes.set_iv("s", Interval.point(np.zeros(m)))
+        for r, init in comp.table.initial_registers.items():
+            lanes.set_iv("r_" + r, Interval.point(np.full(m, init)))
+        for b in comp.beams:
+            lanes.set_iv("b_" + b, Interval.point(np.full(m, np.nan)))
+            cols["b_" + b + "_nan"] = np.ones(m, dtype=bool)
+            cols["b_" + b + "_val"] = np.zeros(m, dtype=bool)
+        return self.scan(lanes, np.asarray(ph == 0))
+
+    def rects(self, cells: IntArray) -> list[geo.Rect]:
+        return [self.obst[o].take(cells) for o in OBSTACLES]
+
+    def scan(self, lanes: _Lanes, mask: BoolArray) -> _Lanes:
+        """Fresh laser readings for the lanes in ``mask`` (their scan is due); a lane
+        whose reading may jump (a beam at an obstacle's corner) is split, one lane
+        per disjoint candidate reading."""
+        if not mask.any() or not self.comp.beams:
+            return lanes
+        idx = np.flatnonzero(mask)
+        rest = lanes.take(np.flatnonzero(~mask))
+        sub = self.slice(lanes.take(idx), "x", self.cfg.slices)
+        lm = self.cfg.lidar
+        for b in self.comp.beams:
+            x, y, phi = sub.iv("x"), sub.iv("y"), sub.iv("phi")
+            c, s = iv.cos(phi), iv.sin(phi)
+            rects = self.rects(sub.cols["cell"])
+            scanner, ang = BEAM_ANGLES[b]
+            mx, my, _ = self.mounts[scanner]
+            ox = x + c * Interval.point(mx) - s * Interval.point(my)
+            oy = y + s * Interval.point(mx) + c * Interval.point(my)
+            rb = geo.beam_range(ox, oy, phi + Interval.point(ang), rects)
+            which, rd = geo.measure(rb, lm.range_min, lm.range_max)
+            sub = sub.take(which)
+            for suffix, val in (("_lo", rd.lo), ("_hi", rd.hi), ("_nan", rd.may_nan),
+                                ("_val", rd.may_val)):
+                sub.cols["b_" + b + suffix] = val
+        return _Lanes.concat([rest, sub]) if len(rest) else sub
+
+    @staticmethod
+    def slice(lanes: _Lanes, name: str, k: int) -> _Lanes:
+        """Each lane cut into ``k`` lanes along ``name`` (a finer box per reading)."""
+        if k <= 1 or not len(lanes):
+            return lanes
+        lo, hi = lanes.cols[name + "_lo"], lanes.cols[name + "_hi"]
+        wide = np.flatnonzero(hi - lo > 1e-6)
+        if not wide.size:
+            return lanes
+        narrow = lanes.take(np.flatnonzero(hi - lo <= 1e-6))
+        w = lanes.take(np.repeat(wide, k))
+        j = np.tile(np.arange(k), wide.size)
+        wlo, whi = w.cols[name + "_lo"], w.cols[name + "_hi"]
+        step = (whi - wlo) / k
+        # cut points overlap by a hair, so the slices cover the box despite rounding
+        new_lo = np.where(j == 0, wlo, wlo + j * step - 1e-9 - 1e-12 * np.abs(wlo))
+        new_hi = np.where(j == k - 1, whi, wlo + (j + 1) * step + 1e-9 + 1e-12 * np.abs(whi))
+        w.cols[name + "_lo"], w.cols[name + "_hi"] = new_lo, new_hi
+        return _Lanes.concat([narrow, w]) if len(narrow) else w
+
+    def env(self, lanes: _Lanes) -> dict[str, Interval]:
+        env: dict[str, Interval] = dict(self.comp.constants)
+        for r in self.comp.regs:
+            env[r] = lanes.iv("r_" + r)
+        for b in self.comp.beams:
+            env[b] = lanes.iv("b_" + b)
+        env["heading"] = _wrap(lanes.iv("phi"))
+        s = lanes.iv("s")
+        env["odometer"] = Interval(np.floor(s.lo + 1e-9), np.floor(s.hi + 1e-9))
+        return env
+
+    # -- one controller tick ------------------------------------------------
+    def tick(self, lanes: _Lanes) -> tuple[_Lanes, Interval, Interval]:
+        """Fire the transitions; returns the successor lanes and their commands."""
+        comp, f = self.comp, self.facts
+        env_all = self.env(lanes)
+        parts: list[_Lanes] = []
+        for st in np.unique(lanes.cols["st"]):
+            idx = np.flatnonzero(lanes.cols["st"] == st)
+            cur = lanes.take(idx)
+            env = {k: (v.take(idx) if np.ndim(v.lo) else v) for k, v in env_all.items()}
+            for tr, guard, assigns, beams, target in comp.trans[int(st)]:
+                if not len(cur):
+                    break
+                must_nan = np.zeros(len(cur), dtype=bool)
+                may_nan = np.zeros(len(cur), dtype=bool)
+                for b in beams:
+                    must_nan |= ~cur.cols["b_" + b + "_val"]
+                    may_nan |= cur.cols["b_" + b + "_nan"]
+                g, err = guard(env)
+                assert isinstance(g, Bool3)
+                cells = cur.cols["cell"]
+                f.may_error[cells[err & ~must_nan]] = True
+                fire = g.may_true & ~must_nan
+                stay = g.may_false | may_nan
+                if fire.any():
+                    fi = np.flatnonzero(fire)
+                    parts.append(self.fire(cur.take(fi), {k: (v.take(fi) if np.ndim(v.lo) else v)
+                                                          for k, v in env.items()},
+                                           tr, assigns, beams, target))
+                si = np.flatnonzero(stay)
+                cur = cur.take(si)
+                env = {k: (v.take(si) if np.ndim(v.lo) else v) for k, v in env.items()}
+                if len(cur) and not any(cur.cols["b_" + b + "_nan"].any() for b in beams):
+                    # the guard failed on present readings: narrow them (a reading is
+                    # held until the next scan) and the registers
+                    nar = narrow_guard(tr.guard, False, env,
+                                       set(beams) | set(comp.regs) | {"heading", "odometer"})
+                    cur, env = self.apply_narrow(cur, env, nar, beams)
+            if len(cur):
+                parts.append(cur)
+        if not parts:
+            none = Interval.point(np.zeros(0))
+            return lanes.take(np.zeros(0, dtype=np.intp)), none, none
+        out = _Lanes.concat(parts).merge()
+        return out, *self.outputs(out)
+
+    def apply_narrow(self, cur: _Lanes, env: dict[str, Interval], nar: dict[str, Interval],
+                     beams: list[str]) -> tuple[_Lanes, dict[str, Interval]]:
+        """Write narrowed beams/registers back; drop lanes left empty."""
+        keep = np.ones(len(cur), dtype=bool)
+        for name, v in nar.items():
+            if name == "heading":
+                # heading = wrap(phi), the identity up to rounding where phi is in (-pi, pi)
+                phi = cur.iv("phi")
+                ok = (phi.lo > -math.pi + 1e-6) & (phi.hi < math.pi - 1e-6)
+                lo = np.where(ok, np.maximum(phi.lo, v.lo - 1e-14), phi.lo)
+                hi = np.where(ok, np.minimum(phi.hi, v.hi + 1e-14), phi.hi)
+                keep &= lo <= hi
+                cur.cols["phi_lo"], cur.cols["phi_hi"] = np.minimum(lo, hi), hi
+                env[name] = Interval(np.maximum(env[name].lo, v.lo), np.minimum(env[name].hi,
+                                                                                 v.hi))
+                continue
+            if name == "odometer":
+                # odometer = floor(s + 1e-9): an integer in [ceil(lo), floor(hi)]
+                a, b = np.ceil(v.lo - 1e-9), np.floor(v.hi + 1e-9)
+                s_ = cur.iv("s")
+                lo = np.maximum(s_.lo, a - 1e-9 - 1e-12 * np.abs(a))
+                hi = np.minimum(s_.hi, b + 1.0 - 1e-9 + 1e-12 * np.abs(b))
+                keep &= lo <= hi
+                cur.cols["s_lo"], cur.cols["s_hi"] = np.minimum(lo, hi), hi
+                env[name] = Interval(np.maximum(env[name].lo, a), np.minimum(env[name].hi, b))
+                continue
+            col = ("b_" + name) if name in beams else ("r_" + name)
+            if col + "_lo" not in cur.cols:
+                continue
+            lo = np.maximum(cur.cols[col + "_lo"], v.lo)
+            hi = np.minimum(cur.cols[col + "_hi"], v.hi)
+            empty = ~(lo <= hi)
+            if name in beams:
+                # an empty value part leaves only "no reading", if that was possible
+                nan = cur.cols[col + "_nan"]
+                cur.cols[col + "_val"] = cur.cols[col + "_val"] & ~empty
+                keep &= ~empty | nan
+            else:
+                keep &= ~empty
+            cur.cols[col + "_lo"], cur.cols[col + "_hi"] = np.where(empty, cur.cols[col + "_lo"],
+                                                                    lo), \
+                np.where(empty, cur.cols[col + "_hi"], hi)
+            env[name] = Interval(cur.cols[col + "_lo"], cur.cols[col + "_hi"])
+        if keep.all():
+            return cur, env
+        ki = np.flatnonzero(keep)
+        return cur.take(ki), {k: (v.take(ki) if np.ndim(v.lo) else v) for k, v in env.items()}
+
+    def fire(self, lanes: _Lanes, env: dict[str, Interval], tr: Any,
+             assigns: list[tuple[str, Any]], beams: list[str], target: int) -> _Lanes:
+        """The lanes that fire ``tr`` at this tick: readings present, narrowed, assigned."""
+        for b in beams:
+            lanes.cols["b_" + b + "_nan"] = np.zeros(len(lanes), dtype=bool)
+        nar = narrow_guard(tr.guard, True, env,
+                           set(beams) | set(self.comp.regs) | {"heading", "odometer"})
+        lanes, env = self.apply_narrow(lanes, env, nar, beams)
+        env = dict(env)
+        cells = lanes.cols["cell"]
+        for reg, fn in assigns:
+            v, err = fn(env)
+            assert isinstance(v, Interval)
+            bad = err | ~np.isfinite(v.lo) | ~np.isfinite(v.hi)
+            self.facts.may_error[cells[bad]] = True
+            lo = np.where(np.isfinite(v.lo), v.lo, -1e300)
+            hi = np.where(np.isfinite(v.hi), v.hi, 1e300)
+            env[reg] = Interval(np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
+            lanes.set_iv("r_" + reg, env[reg])
+        lanes.cols["st"] = np.full(len(lanes), target, dtype=np.intp)
+        return lanes
+
+    def outputs(self, lanes: _Lanes) -> tuple[Interval, Interval]:
+        """The commands of each lane's state [mm/s, rad] (after the tick)."""
+        n = len(lanes)
+        speed = Interval.point(np.zeros(n))
+        steer = Interval.point(np.zeros(n))
+        env_all = self.env(lanes)
+        for st in np.unique(lanes.cols["st"]):
+            idx = np.flatnonzero(lanes.cols["st"] == st)
+            env = {k: (v.take(idx) if np.ndim(v.lo) else v) for k, v in env_all.items()}
+            fs, fz, reads = self.comp.outputs[int(st)]
+            cells = lanes.cols["cell"][idx]
+            for fn, out in ((fs, speed), (fz, steer)):
+                v, err = fn(env)
+                assert isinstance(v, Interval)
+                bad = err | ~np.isfinite(v.lo) | ~np.isfinite(v.hi)
+                for b in self.comp.beams:
+                    if b in reads:
+                        bad |= lanes.cols["b_" + b + "_nan"][idx]
+                self.facts.may_error[cells[bad]] = True
+                out.lo[idx] = np.broadcast_to(v.lo, idx.shape)
+                out.hi[idx] = np.broadcast_to(v.hi, idx.shape)
+        return speed, steer
+
+    # -- the end of a lane --------------------------------------------------
+    def park(self, lanes: _Lanes) -> None:
+        """Judge the final pose of lanes that entered a final state."""
+        if not len(lanes):
+            return
+        v, f = self.veh, self.facts
+        cells = lanes.cols["cell"]
+        x, y, phi = lanes.iv("x"), lanes.iv("y"), lanes.iv("phi")
+        c, s = iv.cos(phi), iv.sin(phi)
+        corners = geo.body_corners(x, y, c, s, v.W, v.L, v.b)
+        xmin = Interval(np.min([q[0].lo for q in corners], axis=0),
+                        np.min([q[0].hi for q in corners], axis=0))
+        xmax = Interval(np.max([q[0].lo for q in corners], axis=0),
+                        np.max([q[0].hi for q in corners], axis=0))
+        cy = y + s * Interval.point(v.centre_offset)
+        front, rear = self.obst["front_car"].take(cells), self.obst["rear_car"].take(cells)
+        gap_front = front.x0 - xmax
+        gap_rear = xmin - rear.x1
+        half, _ = iv.divide(gap_front - gap_rear, Interval.point(2.0))
+        metrics = {
+            "heading_error": _wrap(phi),
+            "lateral_offset": cy - self.row_y.take(cells),
+            "gap_front": gap_front,
+            "gap_rear": gap_rear,
+            "centring_error": half,
+        }
+        for m, val in metrics.items():
+            np.minimum.at(f.metric_lo[m], cells, val.lo)
+            np.maximum.at(f.metric_hi[m], cells, val.hi)
+        env = {**self.comp.constants, **metrics}
+        for cid, fn in self.comp.criteria:
+            g, err = fn(env)
+            assert isinstance(g, Bool3)
+            f.crit_may_fail[cid][cells[g.may_false | err]] = True
+            f.crit_may_pass[cid][cells[g.may_true]] = True
+        f.may_parked[cells] = True
+
+    # -- the loop -----------------------------------------------------------
+    def run(self) -> CellFacts:
+        cfg, comp, f = self.cfg, self.comp, self.facts
+        lanes = self.initial()
+        # a start in contact is a collision at t = 0
+        self.contact(lanes, lanes.iv("x"), lanes.iv("y"), lanes.iv("phi"))
+        n_steps = int(math.floor(cfg.t_max / cfg.dt + 1e-9))
+        k = 0
+        while len(lanes):
+            lanes, speed, steer = self.tick(lanes)
+            final = np.isin(lanes.cols["st"], list(comp.finals))
+            if final.any():
+                self.park(lanes.take(np.flatnonzero(final)))
+                keep = np.flatnonzero(~final)
+                lanes, speed, steer = lanes.take(keep), speed.take(keep), steer.take(keep)
+            if not len(lanes):
+                break
+            if k >= n_steps:
+                f.may_timeout[lanes.cols["cell"]] = True
+                break
+            if len(lanes) > cfg.max_lanes:
+                f.gave_up[lanes.cols["cell"]] = True
+                f.notes.append(f"more than {cfg.max_lanes} lanes at step {k}")
+                break
+            lanes = self.move(lanes, speed, steer, k)
+            if self.trace is not None:
+                self.trace.append((k, {comp.states[int(s_)]: int((lanes.cols["st"] == s_).sum())
+                                       for s_ in np.unique(lanes.cols["st"])}))
+            k += 1
+        return f
+
+    def contact(self, lanes: _Lanes, x: Interval, y: Interval, phi: Interval) -> None:
+        v, f = self.veh, self.facts
+        cells = lanes.cols["cell"]
+        # the body lies within reach of the rear axle: only lanes that near an obstacle
+        # go through the separating-axis test
+        reach_r = math.hypot(max(v.L - v.b, v.b), v.W / 2) + 1.0
+        for o in OBSTACLES:
+            r = self.obst[o]
+            dx = np.maximum(0.0, np.maximum(r.x0.lo[cells] - x.hi, x.lo - r.x1.hi[cells]))
+            dy = np.maximum(0.0, np.maximum(r.y0.lo[cells] - y.hi, y.lo - r.y1.hi[cells]))
+            near = np.flatnonzero(dx * dx + dy * dy <= reach_r * reach_r)
+            if not near.size:
+                continue
+            hit = geo.may_touch(x.take(near), y.take(near), phi.take(near),
+                                r.take(cells[near]), v.W, v.L, v.b)
+            f.may_collide[cells[near][hit]] = True
+            f.contact[o][cells[near][hit]] = True
+
+    def move(self, lanes: _Lanes, speed: Interval, steer: Interval, k: int) -> _Lanes:
+        """Limits, the arc step, the swept body, the odometer, the scan, the road's end."""
+        cfg, v, f = self.cfg, self.veh, self.facts
+        sp = Interval(np.clip(speed.lo, -v.v_max, v.v_max), np.clip(speed.hi, -v.v_max, v.v_max))
+        sr = Interval(np.clip(steer.lo, -v.theta_max, v.theta_max),
+                      np.clip(steer.hi, -v.theta_max, v.theta_max))
+        x, y, phi = lanes.iv("x"), lanes.iv("y"), lanes.iv("phi")
+        x1, y1, p1, ds = geo.step_arc(x, y, phi, sp, sr, cfg.dt, v.l)
+        moving = (sp.lo != 0) | (sp.hi != 0)
+        if moving.any():
+            mi = np.flatnonzero(moving)
+            dphi_abs = np.maximum(np.abs(p1.lo - phi.hi), np.abs(p1.hi - phi.lo))[mi]
+            sx, sy, sphi = geo.swept_box(x.take(mi), y.take(mi), phi.take(mi), x1.take(mi),
+                                         y1.take(mi), p1.take(mi), ds.take(mi), dphi_abs)
+            self.contact(lanes.take(mi), sx, sy, sphi)
+        lanes.set_iv("x", x1)
+        lanes.set_iv("y", y1)
+        lanes.set_iv("phi", p1)
+        lanes.set_iv("s", lanes.iv("s") + ds)
+        step = k + 1
+        ph = lanes.cols["ph"]
+        due = (step >= ph) & ((step - ph) % self.steps == 0)
+        lanes = self.scan(lanes, np.asarray(due))
+        # the end of the road: x > x_end ends the run "refused"
+        past_may = lanes.cols["x_hi"] > self.x_end
+        if past_may.any():
+            f.may_refused[lanes.cols["cell"][past_may]] = True
+            stay = lanes.cols["x_lo"] <= self.x_end
+            lanes = lanes.take(np.flatnonzero(stay))
+            lanes.cols["x_hi"] = np.minimum(lanes.cols["x_hi"], self.x_end)
+        return lanes
