@@ -137,7 +137,7 @@ class Interval:
 def divide(a: Interval, b: Interval) -> tuple[Interval, BoolArray]:
     """``a / b`` and the lanes where ``b`` may be 0 (the division may fail)."""
     err = np.asarray((b.lo <= 0.0) & (b.hi >= 0.0))
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         q = np.stack(np.broadcast_arrays(a.lo / b.lo, a.lo / b.hi, a.hi / b.lo, a.hi / b.hi))
     lo = np.where(err, -_INF, np.nanmin(np.where(np.isnan(q), _INF, q), axis=0))
     hi = np.where(err, _INF, np.nanmax(np.where(np.isnan(q), -_INF, q), axis=0))

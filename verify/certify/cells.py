@@ -38,6 +38,12 @@ VERDICTS: tuple[str, ...] = ("parks", "parks-short", "refuses", "safe", "violate
 Box = tuple[float, float, float, float]  # d0, d1, p0, p1 [mm]
 
 
+def phase_seconds(m: int, dt: float) -> float:
+    """A ``--scan-phase`` [s] whose first scan falls on step ``m`` (mid-step, clear of the
+    simulator's 1e-9 s tolerance): 0 for m = 0, else ``(m - 1/2) dt``."""
+    return 0.0 if m == 0 else round((m - 0.5) * dt, 12)
+
+
 @dataclass(frozen=True)
 class CertifySpec:
     """What to certify.
@@ -55,7 +61,8 @@ class CertifySpec:
         ahead of the rear car's rear bumper [mm] (``start_offset`` of the paper
         layout; the default of ``baliza sim`` is 240).
     phases : tuple of int
-        Scan-phase indices m: the first scan at step m (``--scan-phase 0.02 m``).
+        Scan-phase indices m: the first scan at step m (:func:`phase_seconds`); 0..5
+        are every timing of the 10 Hz scans against the 50 Hz steps.
     budget : int
         Most cells analysed in all (splits included).
     witness_runs : int
@@ -161,7 +168,7 @@ class CertifyResult:
             "domain": {"d_mm": list(s.d), "p_mm": list(s.p)},
             "cell_mm": s.cell, "min_cell_mm": s.min_cell,
             "start_offset_mm": list(s.start),
-            "scan_phases_s": [round(m * s.dt, 12) for m in s.phases],
+            "scan_phases_s": [phase_seconds(m, s.dt) for m in s.phases],
             "noise": False, "dt_s": s.dt, "t_max_s": s.t_max,
             "seconds": self.seconds, "cells_analysed": self.analysed,
             "counts": self.counts(),
@@ -195,6 +202,7 @@ def _facts_row(f: CellFacts, i: int) -> dict[str, Any]:
         "metrics": {k: [float(f.metric_lo[k][i]), float(f.metric_hi[k][i])]
                     for k in f.metric_lo},
         "contact": [k for k, v in f.contact.items() if v[i]],
+        "invariant": [k for k, v in f.invariant.items() if v[i]],
         "notes": list(f.notes),
     }
 
@@ -207,12 +215,14 @@ def classify(row: dict[str, Any], table: Table) -> tuple[str | None, str, bool]:
     if row["gave_up"]:
         return None, "the reach gave up (too many branches: " + "; ".join(row["notes"]) + ")", \
             True
-    if row["collide"] or row["error"]:
+    if row["collide"] or row["error"] or row["invariant"]:
         what = []
         if row["collide"]:
             what.append("a contact with " + ", ".join(row["contact"]))
         if row["error"]:
             what.append("a controller error")
+        if row["invariant"]:
+            what.append("a failure of invariant " + ", ".join(row["invariant"]))
         return None, " and ".join(what) + " not excluded", True
     outcomes = [k for k in ("parked", "refused", "timeout") if row[k]]
     if outcomes == ["parked"]:
@@ -267,6 +277,7 @@ def grid(spec: CertifySpec) -> list[Box]:
 def find_witness(spec: CertifySpec, table: Table, box: Box, seed: int) -> dict[str, Any] | None:
     """Reference-simulator runs inside ``box`` (centre first, then seeded random points,
     the scan phases in turn); the first that collides or errs, or ``None``."""
+    from baliza.fsm.engine import TableController
     from baliza.verify.closedloop.world import Scenario, simulate
 
     rng = np.random.default_rng(seed)
@@ -280,12 +291,18 @@ def find_witness(spec: CertifySpec, table: Table, box: Box, seed: int) -> dict[s
                        float(rng.uniform(s0, s1)))
         m = spec.phases[k % len(spec.phases)]
         sc = Scenario(float(d), float(p), world={"start_offset": float(o)}, dt=spec.dt,
-                      t_max=spec.t_max, scan_phase=round(m * spec.dt, 12))
-        out = simulate(table, sc, record=False)
-        if out.kind in ("collision", "controller_error"):
+                      t_max=spec.t_max, scan_phase=phase_seconds(m, spec.dt))
+        ctrl = TableController(table, record=True)
+        out = simulate(table, sc, record=False, controller=ctrl)
+        broken = _broken_invariant(table, ctrl)
+        if out.kind in ("collision", "controller_error") or broken is not None:
             w = {"d_mm": sc.d, "p_mm": sc.p, "start_offset_mm": float(o),
                  "scan_phase_s": sc.scan_phase, "outcome": out.kind,
                  "replay": sc.replay_command(spec.rules)}
+            if broken is not None:
+                w["invariant"], w["invariant_time_s"] = broken
+                if out.kind not in ("collision", "controller_error"):
+                    w["outcome"] = f"invariant {broken[0]} fails"
             if out.collision is not None:
                 w["obstacle"] = out.collision.obstacle
                 w["time_s"] = out.collision.t
@@ -293,6 +310,27 @@ def find_witness(spec: CertifySpec, table: Table, box: Box, seed: int) -> dict[s
             if out.error:
                 w["error"] = out.error
             return w
+    return None
+
+
+def _broken_invariant(table: Table, ctrl: Any) -> tuple[str, float] | None:
+    """The first invariant that a recorded run of the reference engine breaks, and when
+    [s] (every tick after its step: registers, inputs, outputs, state entered)."""
+    from baliza.rules.evaluate import EvalError, compile_scalar
+
+    checks = [(i.id, compile_scalar(i.expr), i.states) for i in table.invariants]
+    for r in ctrl.trace:
+        env = {**table.constants, **r.registers, **r.inputs, "speed": r.speed,
+               "steer": r.steer}
+        for iid, fn, states in checks:
+            if states is not None and r.state not in states:
+                continue
+            try:
+                ok = bool(fn(env))
+            except EvalError:
+                ok = False
+            if not ok:
+                return iid, float(r.t)
     return None
 
 

@@ -226,38 +226,70 @@ def _sel(vert: BoolArray, a: Interval, b: Interval) -> Interval:
                     np.where(vert, a.hi[:, None], b.hi[:, None]))
 
 
-def beam_range(ox: Interval, oy: Interval, angle: Interval, rects: list[Rect]) -> RangeBox:
+@dataclass(frozen=True)
+class Edges:
+    """The edges of a set of rectangles as columns (one row per lane), for ray casting.
+
+    A horizontal edge is ``y = const``, ``x in [a0, a1]``; a vertical one (``vert``)
+    ``x = const``, ``y in [a0, a1]`` [mm].
+    """
+
+    const: Interval
+    a0: Interval
+    a1: Interval
+    vert: BoolArray
+
+    @staticmethod
+    def of(rects: list[Rect]) -> Edges:
+        """The four edges of every rectangle (all of shape (lanes,))."""
+        consts, a0s, a1s, verts = [], [], [], []
+        for r in rects:
+            for const, a0, a1, vertical in ((r.y0, r.x0, r.x1, False),
+                                            (r.y1, r.x0, r.x1, False),
+                                            (r.x0, r.y0, r.y1, True), (r.x1, r.y0, r.y1, True)):
+                consts.append(const)
+                a0s.append(a0)
+                a1s.append(a1)
+                verts.append(vertical)
+
+        def cols(items: list[Interval]) -> Interval:
+            return Interval(np.stack([q.lo for q in items], axis=1),
+                            np.stack([q.hi for q in items], axis=1))
+
+        return Edges(cols(consts), cols(a0s), cols(a1s), np.asarray(verts)[None, :])
+
+    def take(self, idx: IntArray) -> Edges:
+        """The rows ``idx``."""
+        return Edges(Interval(self.const.lo[idx], self.const.hi[idx]),
+                     Interval(self.a0.lo[idx], self.a0.hi[idx]),
+                     Interval(self.a1.lo[idx], self.a1.hi[idx]), self.vert)
+
+
+def _sel(vert: BoolArray, a: Interval, b: Interval) -> Interval:
+    """``a`` where ``vert`` (a column mask), else ``b``; broadcast to (lanes, edges)."""
+    return Interval(np.where(vert, a.lo[:, None], b.lo[:, None]),
+                    np.where(vert, a.hi[:, None], b.hi[:, None]))
+
+
+def beam_range(ox: Interval, oy: Interval, angle: Interval, edges: Edges) -> RangeBox:
     """Enclosure of the distance from origins ``(ox, oy)`` along ``angle`` to the first
-    edge of ``rects`` (the simulator's ray cast, whatever the beam's float rounding).
+    of ``edges`` (the simulator's ray cast, whatever the beam's float rounding).
 
     Where the beam may pass an obstacle's corner (the reading jumps), both sides of
     the jump are candidates: the hit on the near edge, and the hit behind it. All
     edges are handled at once, as columns.
     """
     ux, uy = iv.cos(angle), iv.sin(angle)
-    n = np.broadcast(ox.lo, angle.lo).shape[0]
-    ox, oy = (Interval(np.broadcast_to(q.lo, (n,)), np.broadcast_to(q.hi, (n,)))
-              for q in (ox, oy))
-    ux, uy = (Interval(np.broadcast_to(q.lo, (n,)), np.broadcast_to(q.hi, (n,)))
-              for q in (ux, uy))
-    consts, a0s, a1s, verts = [], [], [], []
-    for r in rects:
-        for const, a0, a1, vertical in ((r.y0, r.x0, r.x1, False), (r.y1, r.x0, r.x1, False),
-                                        (r.x0, r.y0, r.y1, True), (r.x1, r.y0, r.y1, True)):
-            consts.append(const)
-            a0s.append(a0)
-            a1s.append(a1)
-            verts.append(vertical)
-
-    def cols(items: list[Interval]) -> Interval:
-        return Interval(np.stack([np.broadcast_to(q.lo, (n,)) for q in items], axis=1),
-                        np.stack([np.broadcast_to(q.hi, (n,)) for q in items], axis=1))
-
-    vert = np.asarray(verts)[None, :]
-    # a vertical edge is a horizontal one with x and y swapped
-    t_lo, t_if, t_hi = _edge_range(_sel(vert, oy, ox), _sel(vert, ox, oy), _sel(vert, uy, ux),
-                                   _sel(vert, ux, uy), cols(consts), cols(a0s), cols(a1s),
-                                   False)
+    n = edges.const.lo.shape[0]
+    ox, oy, ux, uy = (Interval(np.broadcast_to(q.lo, (n,)), np.broadcast_to(q.hi, (n,)))
+                      for q in (ox, oy, ux, uy))
+    vert = edges.vert
+    # a vertical edge is a horizontal one with x and y swapped; infinite bounds (a beam
+    # that may be parallel to an edge) are part of the arithmetic
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        t_lo, t_if, t_hi = _edge_range(_sel(vert, oy, ox), _sel(vert, ox, oy), _sel(vert, uy, ux),
+                                       _sel(vert, ux, uy), edges.const, edges.a0, edges.a1,
+                                       False)
     hi = t_hi.min(axis=1)
     if_a = np.minimum(t_if, hi[:, None])
     relevant = t_lo <= hi[:, None]   # a hit farther than a certain hit is never the first

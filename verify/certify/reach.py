@@ -114,6 +114,7 @@ class CellFacts:
     metric_lo: dict[str, FloatArray]
     metric_hi: dict[str, FloatArray]
     contact: dict[str, BoolArray]
+    invariant: dict[str, BoolArray] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
     @staticmethod
@@ -290,7 +291,33 @@ class _Compiled:
                                             s.outputs["speed"].names() | s.outputs["steer"].names())
                         for s in table.states}
         self.criteria = [(c.id, compile_interval(c.expr)) for c in table.acceptance]
+        self.invariants = [(i.id, compile_interval(i.expr), i.expr.names() & set(self.beams),
+                            None if i.states is None else [self.code[x] for x in i.states])
+                           for i in table.invariants]
+        # beams a lane in each state may read before the next scan (at most one
+        # transition per tick): those of the states within `horizon` transitions
+        self.reads: dict[str, set[str]] = {}
+        for s in table.states:
+            own: set[str] = set()
+            for tr in table.outgoing(s.name):
+                own |= tr.guard.names()
+                for a in tr.assignments:
+                    own |= a.expr.names()
+            own |= s.outputs["speed"].names() | s.outputs["steer"].names()
+            self.reads[s.name] = own & set(self.beams)
+        self.succ = {s.name: {tr.target for tr in table.outgoing(s.name)} for s in table.states}
         self.constants = {k: Interval.point(v) for k, v in table.constants.items()}
+
+    def beams_needed(self, horizon: int) -> dict[int, set[str]]:
+        """Per state code: the beams read within ``horizon`` transitions."""
+        out: dict[int, set[str]] = {}
+        for name in self.states:
+            seen, frontier = {name}, {name}
+            for _ in range(horizon):
+                frontier = {t for f in frontier for t in self.succ[f]} - seen
+                seen |= frontier
+            out[self.code[name]] = set().union(*(self.reads[x] for x in seen))
+        return out
 
 
 def _wrap(phi: Interval) -> Interval:
@@ -332,6 +359,7 @@ class _Reach:
         n = int(np.asarray(d.lo).shape[0])
         self.n = n
         self.facts = CellFacts.empty(n, [cid for cid, _ in comp.criteria])
+        self.facts.invariant = {iid: np.zeros(n, dtype=bool) for iid, *_ in comp.invariants}
         # the start pose of World.paper: ((-p - L) + off) - (L - b), y = 0, phi = 0
         self.x0 = ((-p - Interval.point(v.L)) + start) - Interval.point(v.L - v.b)
         x_end = 2 * v.L
@@ -344,9 +372,11 @@ class _Reach:
                                             np.broadcast_to(q.hi, (n,)).copy())
                                    for q in (r.x0, r.x1, r.y0, r.y1)))
                      for k, r in self.obst.items()}
+        self.edges = geo.Edges.of([self.obst[o] for o in OBSTACLES])
         self.row_y = -(Interval.point(v.W) + d)
         self.mounts = scanner_mounts(v)
         self.steps = cfg.scan_steps
+        self.needed = comp.beams_needed(self.steps + 1)
         self.trace: list[tuple[int, dict[str, int]]] | None = None
 
     # -- lanes -------------------------------------------------------------
@@ -373,9 +403,6 @@ class _Reach:
             cols["b_" + b + "_val"] = np.zeros(m, dtype=bool)
         return self.scan(lanes, np.asarray(ph == 0))
 
-    def rects(self, cells: IntArray) -> list[geo.Rect]:
-        return [self.obst[o].take(cells) for o in OBSTACLES]
-
     def scan(self, lanes: _Lanes, mask: BoolArray) -> _Lanes:
         """Fresh laser readings for the lanes in ``mask`` (their scan is due); a lane
         whose reading may jump (a beam at an obstacle's corner) is split, one lane
@@ -387,19 +414,35 @@ class _Reach:
         sub = self.slice(lanes.take(idx), "x", self.cfg.slices)
         lm = self.cfg.lidar
         for b in self.comp.beams:
+            # a lane that cannot read b before its next scan holds "any reading"
+            need = np.isin(sub.cols["st"], [k for k, v in self.needed.items() if b in v])
+            if not need.all():
+                idle = ~need
+                sub.cols["b_" + b + "_lo"][idle] = lm.range_min
+                sub.cols["b_" + b + "_hi"][idle] = lm.range_max
+                sub.cols["b_" + b + "_nan"][idle] = True
+                sub.cols["b_" + b + "_val"][idle] = True
+                if not need.any():
+                    continue
+                keep = sub.take(np.flatnonzero(idle))
+                sub = sub.take(np.flatnonzero(need))
+            else:
+                keep = None
             x, y, phi = sub.iv("x"), sub.iv("y"), sub.iv("phi")
             c, s = iv.cos(phi), iv.sin(phi)
-            rects = self.rects(sub.cols["cell"])
+            edges = self.edges.take(sub.cols["cell"])
             scanner, ang = BEAM_ANGLES[b]
             mx, my, _ = self.mounts[scanner]
             ox = x + c * Interval.point(mx) - s * Interval.point(my)
             oy = y + s * Interval.point(mx) + c * Interval.point(my)
-            rb = geo.beam_range(ox, oy, phi + Interval.point(ang), rects)
+            rb = geo.beam_range(ox, oy, phi + Interval.point(ang), edges)
             which, rd = geo.measure(rb, lm.range_min, lm.range_max)
             sub = sub.take(which)
             for suffix, val in (("_lo", rd.lo), ("_hi", rd.hi), ("_nan", rd.may_nan),
                                 ("_val", rd.may_val)):
                 sub.cols["b_" + b + suffix] = val
+            if keep is not None and len(keep):
+                sub = _Lanes.concat([keep, sub])
         return _Lanes.concat([rest, sub]) if len(rest) else sub
 
     @staticmethod
@@ -477,7 +520,27 @@ class _Reach:
             none = Interval.point(np.zeros(0))
             return lanes.take(np.zeros(0, dtype=np.intp)), none, none
         out = _Lanes.concat(parts).merge()
-        return out, *self.outputs(out)
+        speed, steer = self.outputs(out)
+        self.invariants(out, speed, steer)
+        return out, speed, steer
+
+    def invariants(self, lanes: _Lanes, speed: Interval, steer: Interval) -> None:
+        """Mark the cells where a table invariant may fail after this tick."""
+        if not self.comp.invariants or not len(lanes):
+            return
+        env = self.env(lanes)
+        env["speed"], env["steer"] = speed, steer
+        st = lanes.cols["st"]
+        cells = lanes.cols["cell"]
+        for iid, fn, beams, states in self.comp.invariants:
+            g, err = fn(env)
+            assert isinstance(g, Bool3)
+            bad = np.broadcast_to(g.may_false | err, st.shape).copy()
+            for b in beams:
+                bad |= lanes.cols["b_" + b + "_nan"]
+            if states is not None:
+                bad &= np.isin(st, states)
+            self.facts.invariant[iid][cells[bad]] = True
 
     def apply_narrow(self, cur: _Lanes, env: dict[str, Interval], nar: dict[str, Interval],
                      beams: list[str]) -> tuple[_Lanes, dict[str, Interval]]:

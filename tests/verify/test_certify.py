@@ -1,0 +1,207 @@
+"""``baliza certify``: the enclosures hold what the simulator computes, and the verdicts
+hold for the reference runs inside their cells (seeded, small; the big sample is
+``benchmarks/bench_certify.py``)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+
+from baliza.main import main
+from baliza.rules import bundled_tables, load, load_text
+from baliza.rules.interval import Interval
+from baliza.sim import Pose, World
+from baliza.sim.sensors import true_ranges
+from baliza.sim.vehicle import VehicleParams, step_arc
+from baliza.verify.certify import geometry as geo
+from baliza.verify.certify.cells import (
+    CertifySpec,
+    analyse_chunk,
+    certify,
+    classify,
+    phase_seconds,
+    split,
+)
+from baliza.verify.closedloop.world import Scenario, simulate
+
+VEH = VehicleParams()
+
+
+def _box(v: float, w: float) -> Interval:
+    return Interval.of(np.array([v]), np.array([v + w]))
+
+
+def test_step_arc_encloses_the_simulator() -> None:
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        x, y, phi = rng.uniform(-500, 500), rng.uniform(-300, 0), rng.uniform(-0.8, 0.8)
+        w = rng.uniform(0, 3, size=3) * [1, 1, 0.01]
+        speed = rng.choice([-50.0, 50.0, 100.0])
+        steer = rng.uniform(-0.5, 0.5)
+        ws = rng.uniform(0, 0.01)
+        bx, by, bp = _box(x, w[0]), _box(y, w[1]), _box(phi, w[2])
+        nx, ny, nphi, _ = geo.step_arc(bx, by, bp, _box(speed, 0.0), _box(steer, ws), 0.02,
+                                       VEH.l)
+        for _ in range(5):
+            f = rng.uniform(0, 1, size=4)
+            pose = Pose(x + f[0] * w[0], y + f[1] * w[1], phi + f[2] * w[2])
+            q = step_arc(pose, speed, steer + f[3] * ws, 0.02, VEH)
+            assert nx.lo[0] <= q.x <= nx.hi[0]
+            assert ny.lo[0] <= q.y <= ny.hi[0]
+            assert nphi.lo[0] <= q.phi <= nphi.hi[0]
+
+
+def _world_rects(d: float, p: float) -> geo.Edges:
+    di, pi = _box(d, 0.0), _box(p, 0.0)
+    kerb = World.paper(d, p).obstacle("kerb").polygon.bounds
+    obst = geo.paper_obstacles(di, pi, VEH.W, VEH.L, 50.0, 150.0, _box(kerb[0], 0.0), kerb[2])
+    rects = [geo.Rect(*(Interval(np.broadcast_to(q.lo, (1,)), np.broadcast_to(q.hi, (1,)))
+                        for q in (r.x0, r.x1, r.y0, r.y1))) for r in obst.values()]
+    return geo.Edges.of(rects)
+
+
+@pytest.mark.parametrize("beam", ["SF1", "SR1", "SF3", "SR3"])
+def test_beam_enclosure_holds_the_ray_cast(beam: str) -> None:
+    """Poses along the row and during the maneuver, including corners (reading jumps)."""
+    from baliza.sim.sensors import BEAM_ANGLES, scanner_mounts
+
+    rng = np.random.default_rng(2)
+    d, p = 65.0, 900.0
+    world = World.paper(d, p)
+    edges = _world_rects(d, p)
+    scanner, ang = BEAM_ANGLES[beam]
+    mx, my, _ = scanner_mounts(VEH)[scanner]
+    for k in range(150):
+        phi0 = 0.0 if k % 3 == 0 else rng.uniform(-0.3, 0.7)
+        wphi = 0.0 if k % 3 == 0 else rng.uniform(0, 0.01)
+        x0 = rng.uniform(-1400, 500) if k % 3 == 0 else rng.uniform(-900, 100)
+        y0 = 0.0 if k % 3 == 0 else rng.uniform(-330, 0)
+        wx, wy = rng.uniform(0, 8), (0.0 if k % 3 == 0 else rng.uniform(0, 3))
+        bx, by, bp = _box(x0, wx), _box(y0, wy), _box(phi0, wphi)
+        import baliza.rules.interval as iv
+
+        c, s = iv.cos(bp), iv.sin(bp)
+        ox = bx + c * Interval.point(mx) - s * Interval.point(my)
+        oy = by + s * Interval.point(mx) + c * Interval.point(my)
+        rb = geo.beam_range(ox, oy, bp + Interval.point(ang), edges)
+        cand = [(lo, hi) for lo, hi in zip(rb.cand_lo[0], rb.cand_hi[0], strict=True)
+                if np.isfinite(lo)]
+        for _ in range(6):
+            f = rng.uniform(0, 1, size=3)
+            pose = Pose(x0 + f[0] * wx, y0 + f[1] * wy, phi0 + f[2] * wphi)
+            r = float(true_ranges(pose, world, VEH, (beam,))[0])
+            if math.isinf(r):
+                assert not np.isfinite(rb.hi[0]), "no hit, but the enclosure says certain hit"
+                continue
+            assert any(lo <= r <= hi for lo, hi in cand), (pose, r, cand)
+
+
+def test_no_contact_where_the_enclosure_clears() -> None:
+    rng = np.random.default_rng(3)
+    d, p = 50.0, 800.0
+    world = World.paper(d, p)
+    obst = geo.paper_obstacles(_box(d, 0.0), _box(p, 0.0), VEH.W, VEH.L, 50.0, 150.0,
+                               _box(-6000.0, 0.0), 2 * VEH.L + 2000.0)
+    cleared = touched = 0
+    for _ in range(300):
+        x0, y0, phi0 = rng.uniform(-1000, 300), rng.uniform(-400, 0), rng.uniform(-0.3, 0.9)
+        wx, wy, wp = rng.uniform(0, 10), rng.uniform(0, 10), rng.uniform(0, 0.02)
+        for o in world.obstacles:
+            r = obst[o.name]
+            rect = geo.Rect(*(Interval(np.broadcast_to(q.lo, (1,)), np.broadcast_to(q.hi, (1,)))
+                              for q in (r.x0, r.x1, r.y0, r.y1)))
+            may = bool(geo.may_touch(_box(x0, wx), _box(y0, wy), _box(phi0, wp), rect,
+                                     VEH.W, VEH.L, VEH.b)[0])
+            for _ in range(4):
+                f = rng.uniform(0, 1, size=3)
+                pose = Pose(x0 + f[0] * wx, y0 + f[1] * wy, phi0 + f[2] * wp)
+                hit = shapely.intersects(VEH.footprint(pose), o.polygon)
+                touched += hit
+                if not may:
+                    cleared += 1
+                    assert not hit, (pose, o.name)
+    assert cleared > 100 and touched > 10  # both sides were exercised
+
+
+def test_split_halves_down_to_the_minimum() -> None:
+    assert len(split((0.0, 10.0, 0.0, 10.0), 2.5)) == 4
+    assert split((0.0, 2.5, 0.0, 2.5), 2.5) == []
+    assert len(split((0.0, 2.5, 0.0, 10.0), 2.5)) == 2
+
+
+PHASES = (0, 2, 5)
+
+
+def test_decided_cell_agrees_with_reference_runs() -> None:
+    """A cell of the paper table far from the edge: proved free of contact and always
+    parking; random reference runs inside it (d, p, start, scan phase) all park."""
+    spec = CertifySpec("paper", (60.0, 62.0), (900.0, 902.0), cell=2.0, min_cell=2.0,
+                       phases=PHASES)
+    table = load("paper")
+    row = analyse_chunk(spec, [(60.0, 62.0, 900.0, 902.0)])[0]
+    verdict, reason, _ = classify(row, table)
+    assert verdict == "parks-short", reason     # the paper ends about 4 deg from parallel
+    assert row["crit_fail"]["aligned"]
+    rng = np.random.default_rng(4)
+    for k in range(5):
+        d, p = rng.uniform(60, 62), rng.uniform(900, 902)
+        start = rng.uniform(*spec.start)
+        phase = phase_seconds(PHASES[k % len(PHASES)], spec.dt)
+        out = simulate(table, Scenario(d, p, world={"start_offset": start}, scan_phase=phase),
+                       record=False)
+        assert out.kind == "parked", (d, p, start, phase, out.kind)
+        h = math.degrees(out.metrics.heading_error)
+        lo, hi = (math.degrees(v) for v in row["metrics"]["heading_error"])
+        assert lo <= h <= hi
+
+
+def _weakened() -> str:
+    text = Path(bundled_tables()["paper"]).read_text(encoding="utf-8")
+    assert "when: R >= R_min\n" in text and "when: R < R_min\n" in text
+    return (text.replace("when: R >= R_min\n", "when: R >= 0.9 * R_min\n")
+            .replace("when: R < R_min\n", "when: R < 0.9 * R_min\n"))
+
+
+def test_weakened_refusal_is_violated_never_parks(tmp_path: Path) -> None:
+    """R >= 0.9 R_min: the car starts arcs it cannot steer; the certificate finds the
+    collision in the reference simulator and the replay command reproduces it."""
+    path = tmp_path / "weak.yaml"
+    path.write_text(_weakened(), encoding="utf-8")
+    table = load_text(_weakened(), str(path))
+    spec = CertifySpec(str(path), (60.0, 65.0), (770.0, 775.0), cell=5.0, min_cell=5.0,
+                       phases=(0,), witness_runs=2)
+    result = certify(spec, table)
+    verdicts = {c.verdict for c in result.cells}
+    assert "parks" not in verdicts and "parks-short" not in verdicts
+    assert verdicts == {"violated"}
+    w = result.cells[0].witness
+    assert w is not None and w["invariant"] in ("steer-limit", "arcs-feasible")
+    assert result.exit_code() == 1
+    # the replay command reproduces the collision in the reference simulator
+    argv = w["replay"].split()[1:]
+    assert argv[0] == "sim"
+    assert main([*argv, "--json"]) == 0
+
+
+def test_flipped_arc_sign_never_parks(tmp_path: Path) -> None:
+    text = Path(bundled_tables()["paper"]).read_text(encoding="utf-8")
+    assert "steer: -atan(l / R)" in text
+    flipped = text.replace("steer: -atan(l / R)", "steer: atan(l / R)", 1)
+    path = tmp_path / "flipped.yaml"
+    path.write_text(flipped, encoding="utf-8")
+    table = load_text(flipped, str(path))
+    spec = CertifySpec(str(path), (60.0, 65.0), (900.0, 905.0), cell=5.0, min_cell=5.0,
+                       phases=(0,), witness_runs=2)
+    result = certify(spec, table)
+    for c in result.cells:
+        assert c.verdict not in ("parks", "parks-short"), c
+        if c.verdict == "violated":
+            assert c.witness is not None
+            sc = Scenario(c.witness["d_mm"], c.witness["p_mm"],
+                          world={"start_offset": c.witness["start_offset_mm"]},
+                          scan_phase=c.witness["scan_phase_s"])
+            assert simulate(table, sc, record=False).kind == c.witness["outcome"]
