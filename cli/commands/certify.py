@@ -38,6 +38,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--start", metavar="A:B", default="239:241",
                    help="start positions: the moving car's front bumper this far ahead of the "
                    "rear car's rear bumper [mm] (the sim default is 240)")
+    p.add_argument("--scan-phase", metavar="A:B", default="0:0.1",
+                   help="times of the first laser scan [s], A <= phase < B, within [0, 0.1): "
+                   "every phase in the range is covered")
     p.add_argument("--budget", type=int, default=5000, metavar="CELLS",
                    help="most cells analysed (splits included); the rest is unknown")
     p.add_argument("--witness-runs", type=int, default=6, metavar="N",
@@ -94,11 +97,34 @@ def _check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, float]]:
     return d, p, start
 
 
+def _phases(text: str, dt: float = 0.02, period: float = 0.1) -> tuple[int, ...]:
+    """The scan-phase indices of ``--scan-phase A:B``: the steps (of ``dt`` [s]) on which
+    the first scan of a phase in ``[A, B)`` falls (the simulator scans at the first step
+    at or after the scan time)."""
+    from baliza.main import UsageError
+
+    parts = text.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        lo, hi = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise UsageError(f"--scan-phase must be A:B (seconds), got {text!r}") from None
+    if not (0.0 <= lo < hi <= period):
+        raise UsageError(f"--scan-phase: need 0 <= A < B <= {period:g}")
+
+    def step(phase: float) -> int:
+        return max(0, math.ceil(phase / dt - 1e-9 / dt))
+
+    return tuple(range(step(lo), step(hi - 1e-7) + 1))
+
+
 def cmd_certify(args: argparse.Namespace) -> int:
     from baliza.rules import load
     from baliza.verify.certify.cells import CertifySpec, certify, dask_runner, local_runner
 
     d, p, start = _check(args)
+    phases = _phases(args.scan_phase)
     table = load(args.rules)
     c = table.constants
     if d is None:
@@ -107,7 +133,7 @@ def cmd_certify(args: argparse.Namespace) -> int:
         p = (float(c.get("p_min", c["L"])), 2 * c["L"])
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     spec = CertifySpec(args.rules, d, p, cell=args.cell, min_cell=args.min_cell, start=start,
-                       budget=args.budget, witness_runs=args.witness_runs)
+                       budget=args.budget, witness_runs=args.witness_runs, phases=phases)
     runner = (dask_runner(args.scheduler, workers) if args.backend == "dask"
               else local_runner(workers))
     result = certify(spec, table, runner=runner, workers=workers)

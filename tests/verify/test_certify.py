@@ -205,3 +205,27 @@ def test_flipped_arc_sign_never_parks(tmp_path: Path) -> None:
                           world={"start_offset": c.witness["start_offset_mm"]},
                           scan_phase=c.witness["scan_phase_s"])
             assert simulate(table, sc, record=False).kind == c.witness["outcome"]
+
+
+def test_cli_certify_json_sarif_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    sarif, plot = tmp_path / "c.sarif", tmp_path / "c.png"
+    rc = main(["certify", "paper", "--d", "60:62", "--p", "900:902", "--cell", "2",
+               "--min-cell", "2", "--scan-phase", "0:0.001", "--workers", "1", "--json",
+               "--sarif", str(sarif), "--plot", str(plot)])
+    data = json.loads(capsys.readouterr().out)
+    assert rc == 0 == data["exit_code"]
+    assert data["counts"]["parks-short"] == 1 and data["decided_fraction"] == 1.0
+    assert data["scan_phases_s"] == [0.0, 0.01]
+    cell = data["cells"][0]
+    assert cell["worst"]["aligned"]["may_fail"] is True
+    assert json.loads(sarif.read_text())["runs"][0]["results"] == []
+    assert plot.stat().st_size > 0
+
+
+@pytest.mark.parametrize("argv", [["--d", "5"], ["--d", "9:3"], ["--cell", "-1"],
+                                  ["--scan-phase", "0:0.5"], ["--min-cell", "20"],
+                                  ["--scheduler", "x:1"]])
+def test_cli_certify_bad_options_exit_2(argv: list[str]) -> None:
+    assert main(["certify", "paper", *argv]) == 2

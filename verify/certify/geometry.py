@@ -265,12 +265,6 @@ class Edges:
                      Interval(self.a1.lo[idx], self.a1.hi[idx]), self.vert)
 
 
-def _sel(vert: BoolArray, a: Interval, b: Interval) -> Interval:
-    """``a`` where ``vert`` (a column mask), else ``b``; broadcast to (lanes, edges)."""
-    return Interval(np.where(vert, a.lo[:, None], b.lo[:, None]),
-                    np.where(vert, a.hi[:, None], b.hi[:, None]))
-
-
 def beam_range(ox: Interval, oy: Interval, angle: Interval, edges: Edges) -> RangeBox:
     """Enclosure of the distance from origins ``(ox, oy)`` along ``angle`` to the first
     of ``edges`` (the simulator's ray cast, whatever the beam's float rounding).

@@ -1,0 +1,119 @@
+"""Benchmark of ``baliza certify`` (issue 11); every ratio is measured in this one run.
+
+1. The 66 x 100 noise-free sweep of the table (``verify.sweep.grid.sweep``, the
+   paper's Fig. 9 grid, ``--workers`` processes): wall time.
+2. The noise-free certificate of the same domain (``verify.certify.cells.certify``,
+   ``--cell`` / ``--min-cell``, every scan phase, start 239..241 mm, ``--workers``
+   processes): wall time, the ratio to the sweep (target: <= 20x on 2 cores), the
+   area decided, the cells per verdict.
+3. Soundness sample: ``--sample`` reference runs (seeded random d, p, start and scan
+   phase) inside decided cells, each checked against its cell's verdict; every
+   disagreement is printed and makes the script exit 1.
+
+Run::
+
+    .venv/bin/python benchmarks/bench_certify.py [--table paper] [--workers 2]
+        [--cell 10] [--min-cell 2.5] [--sample 200] [--skip-sweep] [--json-out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+import numpy as np
+from calibrate import calibration, calibration_line
+
+from baliza.rules import load
+from baliza.verify.certify.cells import CertifyResult, CertifySpec, certify, phase_seconds
+from baliza.verify.closedloop.world import Scenario, simulate
+from baliza.verify.sweep.grid import SweepSpec, default_ranges, linspace, sweep
+
+
+def agrees(verdict: str, kind: str, passed: bool) -> bool:
+    """Whether a reference run's outcome is allowed by its cell's verdict."""
+    if verdict == "parks":
+        return kind == "parked" and passed
+    if verdict == "parks-short":
+        return kind == "parked"
+    if verdict == "refuses":
+        return kind == "refused"
+    if verdict == "safe":
+        return kind not in ("collision", "controller_error")
+    return True
+
+
+def sample(result: CertifyResult, table_name: str, n: int, seed: int) -> tuple[int, int]:
+    """``n`` reference runs in decided cells; returns (runs, disagreements)."""
+    table = load(table_name)
+    cells = [c for c in result.cells if c.verdict in ("parks", "parks-short", "refuses",
+                                                      "safe")]
+    if not cells:
+        return 0, 0
+    rng = np.random.default_rng(seed)
+    areas = np.array([c.area for c in cells])
+    bad = 0
+    spec = result.spec
+    for _ in range(n):
+        c = cells[int(rng.choice(len(cells), p=areas / areas.sum()))]
+        d0, d1, p0, p1 = c.box
+        d, p = float(rng.uniform(d0, d1)), float(rng.uniform(p0, p1))
+        start = float(rng.uniform(*spec.start))
+        m = int(rng.choice(spec.phases))
+        sc = Scenario(d, p, world={"start_offset": start}, scan_phase=phase_seconds(m, spec.dt))
+        out = simulate(table, sc, record=False)
+        if not agrees(c.verdict, out.kind, out.acceptance.passed):
+            bad += 1
+            print(f"  DISAGREES: cell {c.box} {c.verdict}, run {out.kind}: "
+                  f"{sc.replay_command(table_name)}")
+    return n, bad
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--table", default="paper")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--cell", type=float, default=10.0)
+    ap.add_argument("--min-cell", type=float, default=2.5)
+    ap.add_argument("--sample", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--skip-sweep", action="store_true")
+    ap.add_argument("--json-out", metavar="FILE", help="write the certificate's JSON here")
+    args = ap.parse_args()
+    print(calibration_line(calibration()))
+    table = load(args.table)
+    (d_lo, d_hi, n_d), (p_lo, p_hi, n_p) = default_ranges(table)
+    sweep_s = math.nan
+    if not args.skip_sweep:
+        spec = SweepSpec(args.table, linspace(d_lo, d_hi, n_d), linspace(p_lo, p_hi, n_p))
+        t0 = time.perf_counter()
+        sweep(spec, workers=args.workers)
+        sweep_s = time.perf_counter() - t0
+        print(f"sweep {args.table}: {n_d} x {n_p} cells, noise-free, {args.workers} workers: "
+              f"{sweep_s:.1f} s")
+    cspec = CertifySpec(args.table, (d_lo, d_hi), (p_lo, p_hi), cell=args.cell,
+                        min_cell=args.min_cell)
+    t0 = time.perf_counter()
+    result = certify(cspec, table, workers=args.workers)
+    cert_s = time.perf_counter() - t0
+    counts = result.counts()
+    print(f"certify {args.table}: cell {args.cell:g} mm, min {args.min_cell:g} mm, "
+          f"{result.analysed} cells analysed, {args.workers} workers: {cert_s:.1f} s"
+          + (f" = {cert_s / sweep_s:.1f}x the sweep (target <= 20x)" if sweep_s == sweep_s
+             else ""))
+    print("  " + ", ".join(f"{k} {v}" for k, v in counts.items() if v)
+          + f"; decided {100 * result.decided_fraction():.2f} % of the area")
+    if args.json_out:
+        import json
+
+        with open(args.json_out, "w", encoding="utf-8") as fh:
+            json.dump(result.to_json(), fh, indent=1)
+    runs, bad = sample(result, args.table, args.sample, args.seed)
+    print(f"soundness sample: {runs} reference runs in decided cells, {bad} disagree")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
