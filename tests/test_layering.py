@@ -37,6 +37,8 @@ ALLOWED: dict[str, set[str]] = {
                                        "baliza.verify.closedloop"},
     "baliza.verify.sweep": _BASE | {"baliza.fsm", "baliza.sim", "baliza.verify.closedloop",
                                     "baliza.verify.geometry"},
+    "baliza.verify.certify": _BASE | {"baliza.fsm", "baliza.sim", "baliza.verify.closedloop",
+                                      "baliza.verify.geometry", "baliza.verify.sweep"},
     "baliza.verify.report": _BASE,
     "baliza.verify.checks": _BASE | {"baliza.fsm", "baliza.sim", "baliza.verify.solver",
                                      "baliza.verify.blame",
