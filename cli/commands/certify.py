@@ -119,9 +119,23 @@ def _phases(text: str, dt: float = 0.02, period: float = 0.1) -> tuple[int, ...]
     return tuple(range(step(lo), step(hi - 1e-7) + 1))
 
 
+def _dask(scheduler: str | None, workers: int) -> Any:
+    """The Dask runner, its scheduler reached now (a usage error if it cannot be)."""
+    from baliza.main import UsageError
+    from baliza.verify.certify.cells import dask_runner
+    from baliza.verify.sweep.executors import SchedulerUnreachable
+
+    try:
+        return dask_runner(scheduler, workers)
+    except ImportError:
+        raise UsageError("the dask backend needs 'pip install baliza[dask]'") from None
+    except SchedulerUnreachable as exc:
+        raise UsageError(str(exc)) from None
+
+
 def cmd_certify(args: argparse.Namespace) -> int:
     from baliza.rules import load
-    from baliza.verify.certify.cells import CertifySpec, certify, dask_runner, local_runner
+    from baliza.verify.certify.cells import CertifySpec, certify, local_runner
 
     d, p, start = _check(args)
     phases = _phases(args.scan_phase)
@@ -134,8 +148,7 @@ def cmd_certify(args: argparse.Namespace) -> int:
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     spec = CertifySpec(args.rules, d, p, cell=args.cell, min_cell=args.min_cell, start=start,
                        budget=args.budget, witness_runs=args.witness_runs, phases=phases)
-    runner = (dask_runner(args.scheduler, workers) if args.backend == "dask"
-              else local_runner(workers))
+    runner = _dask(args.scheduler, workers) if args.backend == "dask" else local_runner(workers)
     result = certify(spec, table, runner=runner, workers=workers)
     if args.plot:
         from baliza.verify.certify.plot import plot_certificate
