@@ -41,6 +41,18 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--scan-phase", metavar="A:B", default="0:0.1",
                    help="times of the first laser scan [s], A <= phase < B, within [0, 0.1): "
                    "every phase in the range is covered")
+    p.add_argument("--start-lateral", metavar="A:B", default="0:0",
+                   help="lateral offsets of the start [mm], towards the road (A = B: one "
+                   "value)")
+    p.add_argument("--start-heading", metavar="A:B", default="0:0",
+                   help="start headings [deg] (A = B: one value)")
+    p.add_argument("--laser-error", metavar="MM[,REL]|datasheet", default=None,
+                   help="bounded laser error per reading: up to max(MM, REL x range) "
+                   "(datasheet: 10 mm below 1 m, 1 %% above = 10,0.01); default none")
+    p.add_argument("--compass-error", metavar="DEG", type=float, default=0.0,
+                   help="bounded compass error per reading [deg] (default 0)")
+    p.add_argument("--odometer-error", metavar="REL", type=float, default=0.0,
+                   help="bounded odometer scale error per step, relative (e.g. 0.01; default 0)")
     p.add_argument("--budget", type=int, default=5000, metavar="CELLS",
                    help="most cells analysed (splits included); the rest is unknown")
     p.add_argument("--witness-runs", type=int, default=6, metavar="N",
@@ -57,7 +69,7 @@ def add_parser(sub: Any) -> None:
     p.set_defaults(func=cmd_certify)
 
 
-def _range(text: str | None, what: str) -> tuple[float, float] | None:
+def _range(text: str | None, what: str, point: bool = False) -> tuple[float, float] | None:
     from baliza.main import UsageError
 
     if text is None:
@@ -69,8 +81,8 @@ def _range(text: str | None, what: str) -> tuple[float, float] | None:
         lo, hi = float(parts[0]), float(parts[1])
     except ValueError:
         raise UsageError(f"--{what} must be A:B (numbers), got {text!r}") from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise UsageError(f"--{what}: A and B must be finite with A < B")
+    if not (math.isfinite(lo) and math.isfinite(hi) and (lo <= hi if point else lo < hi)):
+        raise UsageError(f"--{what}: A and B must be finite with A {'<=' if point else '<'} B")
     if what in ("d", "p") and lo <= 0:
         raise UsageError(f"--{what} values must be positive")
     return lo, hi
@@ -95,6 +107,36 @@ def _check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, float]]:
     if args.scheduler and args.backend != "dask":
         raise UsageError("--scheduler needs --backend dask")
     return d, p, start
+
+
+def _errors(args: argparse.Namespace) -> dict[str, float]:
+    """The error bounds of the options, in the units of :class:`CertifySpec`."""
+    from baliza.commands import _options as opt
+    from baliza.main import UsageError
+
+    out = {"laser_abs": 0.0, "laser_rel": 0.0}
+    text = args.laser_error
+    if text is not None:
+        if text.strip() == "datasheet":
+            out = {"laser_abs": 10.0, "laser_rel": 0.01}
+        else:
+            parts = text.split(",")
+            try:
+                if len(parts) > 2:
+                    raise ValueError
+                vals = [float(x) for x in parts]
+            except ValueError:
+                raise UsageError("--laser-error must be MM, MM,REL or 'datasheet', got "
+                                 f"{text!r}") from None
+            if not all(math.isfinite(v) and v >= 0 for v in vals) or \
+                    (len(vals) == 2 and vals[1] >= 1):
+                raise UsageError("--laser-error: MM >= 0 and 0 <= REL < 1")
+            out = {"laser_abs": vals[0], "laser_rel": vals[1] if len(vals) == 2 else 0.0}
+    opt.number("compass_error", args.compass_error, lo=0.0, hi=45.0)
+    opt.number("odometer_error", args.odometer_error, lo=0.0, hi=0.5)
+    out["compass"] = math.radians(args.compass_error)
+    out["odometer_rel"] = float(args.odometer_error)
+    return out
 
 
 def _phases(text: str, dt: float = 0.02, period: float = 0.1) -> tuple[int, ...]:
@@ -139,6 +181,14 @@ def cmd_certify(args: argparse.Namespace) -> int:
 
     d, p, start = _check(args)
     phases = _phases(args.scan_phase)
+    lateral = _range(args.start_lateral, "start-lateral", point=True)
+    heading_deg = _range(args.start_heading, "start-heading", point=True)
+    assert lateral is not None and heading_deg is not None  # the options have defaults
+    if max(abs(v) for v in heading_deg) > 45.0:
+        from baliza.main import UsageError
+
+        raise UsageError("--start-heading must lie within [-45, 45] deg")
+    errors = _errors(args)
     table = load(args.rules)
     c = table.constants
     if d is None:
@@ -147,7 +197,9 @@ def cmd_certify(args: argparse.Namespace) -> int:
         p = (float(c.get("p_min", c["L"])), 2 * c["L"])
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     spec = CertifySpec(args.rules, d, p, cell=args.cell, min_cell=args.min_cell, start=start,
-                       budget=args.budget, witness_runs=args.witness_runs, phases=phases)
+                       budget=args.budget, witness_runs=args.witness_runs, phases=phases,
+                       lateral=lateral, heading=(math.radians(heading_deg[0]),
+                                                 math.radians(heading_deg[1])), **errors)
     runner = _dask(args.scheduler, workers) if args.backend == "dask" else local_runner(workers)
     result = certify(spec, table, runner=runner, workers=workers)
     if args.plot:

@@ -71,6 +71,13 @@ class CertifySpec:
         Simulator step and time limit [s].
     chunk : int
         Cells per reach batch.
+    lateral : (float, float)
+        Range of the start's lateral offset [mm] (towards the road; 0: the centreline).
+    heading : (float, float)
+        Range of the start heading [rad] (0: parallel to the row).
+    laser_abs, laser_rel, compass, odometer_rel : float
+        Error bounds (:class:`~verify.certify.reach.ReachConfig`): laser [mm] and
+        relative, compass [rad], odometer scale (relative); 0 is noise-free.
     """
 
     rules: str
@@ -85,10 +92,31 @@ class CertifySpec:
     dt: float = 0.02
     t_max: float = 120.0
     chunk: int = 400
+    lateral: tuple[float, float] = (0.0, 0.0)
+    heading: tuple[float, float] = (0.0, 0.0)
+    laser_abs: float = 0.0
+    laser_rel: float = 0.0
+    compass: float = 0.0
+    odometer_rel: float = 0.0
 
     def reach_config(self) -> ReachConfig:
         """The closed loop of the spec."""
-        return ReachConfig(dt=self.dt, t_max=self.t_max, phases=self.phases)
+        return ReachConfig(dt=self.dt, t_max=self.t_max, phases=self.phases,
+                           laser_abs=self.laser_abs, laser_rel=self.laser_rel,
+                           compass=self.compass, odometer_rel=self.odometer_rel)
+
+    @property
+    def noisy(self) -> bool:
+        """Whether any sensor error is bounded above 0."""
+        return bool(self.laser_abs or self.laser_rel or self.compass or self.odometer_rel)
+
+    def uncertainty_json(self) -> dict[str, Any]:
+        """The uncertain quantities besides d and p, with their units."""
+        return {"start_offset_mm": list(self.start), "start_lateral_mm": list(self.lateral),
+                "start_heading_rad": list(self.heading),
+                "scan_phases_s": [phase_seconds(m, self.dt) for m in self.phases],
+                "laser_error": {"abs_mm": self.laser_abs, "rel": self.laser_rel},
+                "compass_error_rad": self.compass, "odometer_scale_error": self.odometer_rel}
 
 
 @dataclass
@@ -167,9 +195,8 @@ class CertifyResult:
             "table": self.table_id, "rules": s.rules,
             "domain": {"d_mm": list(s.d), "p_mm": list(s.p)},
             "cell_mm": s.cell, "min_cell_mm": s.min_cell,
-            "start_offset_mm": list(s.start),
-            "scan_phases_s": [phase_seconds(m, s.dt) for m in s.phases],
-            "noise": False, "dt_s": s.dt, "t_max_s": s.t_max,
+            **s.uncertainty_json(),
+            "noise": False, "bounded_errors": s.noisy, "dt_s": s.dt, "t_max_s": s.t_max,
             "seconds": self.seconds, "cells_analysed": self.analysed,
             "counts": self.counts(),
             "area_mm2": self.areas(), "decided_fraction": self.decided_fraction(),
@@ -188,7 +215,8 @@ def analyse_chunk(spec: CertifySpec, boxes: Sequence[Box]) -> list[dict[str, Any
     n = b.shape[0]
     facts = reach(table, Interval.of(b[:, 0], b[:, 1]), Interval.of(b[:, 2], b[:, 3]),
                   Interval.of(np.full(n, spec.start[0]), np.full(n, spec.start[1])),
-                  spec.reach_config())
+                  spec.reach_config(), lateral=Interval.of(*spec.lateral),
+                  heading=Interval.of(*spec.heading))
     return [_facts_row(facts, i) for i in range(n)]
 
 
@@ -274,9 +302,30 @@ def grid(spec: CertifySpec) -> list[Box]:
 
 
 # ------------------------------------------------------------------ counterexamples
+def witness_errors(spec: CertifySpec, rng: np.random.Generator) -> tuple[str, ...]:
+    """Sensor errors of one witness run, as ``--fault`` specs within the bounds: a
+    constant bias on every beam of ``-a``, 0 or ``+a`` with ``a = floor(laser_abs)``
+    (an integer, so that it commutes with the 1 mm rounding: ``round(r) + a =
+    round(r + a)``, and ``|a| <= max(laser_abs, laser_rel r)``), and on the compass of
+    ``-c``, 0 or ``+c``. Constant biases are one sequence of errors among those the
+    certificate covers; the odometer runs without error."""
+    out = []
+    a = math.floor(spec.laser_abs)
+    if a > 0:
+        sign = int(rng.integers(-1, 2))
+        if sign:
+            out.append(f"S*:bias={sign * a}")
+    if spec.compass > 0:
+        sign = int(rng.integers(-1, 2))
+        if sign:
+            out.append(f"heading:bias={sign * spec.compass!r}")
+    return tuple(out)
+
+
 def find_witness(spec: CertifySpec, table: Table, box: Box, seed: int) -> dict[str, Any] | None:
     """Reference-simulator runs inside ``box`` (centre first, then seeded random points,
-    the scan phases in turn); the first that collides or errs, or ``None``."""
+    the scan phases in turn, errors within the bounds by :func:`witness_errors`); the
+    first that collides, errs or breaks an invariant, or ``None``."""
     from baliza.fsm.engine import TableController
     from baliza.verify.closedloop.world import Scenario, simulate
 
@@ -286,18 +335,27 @@ def find_witness(spec: CertifySpec, table: Table, box: Box, seed: int) -> dict[s
     for k in range(spec.witness_runs):
         if k == 0:
             d, p, o = (d0 + d1) / 2, (p0 + p1) / 2, (s0 + s1) / 2
+            lat, head = (sum(spec.lateral) / 2, sum(spec.heading) / 2)
         else:
             d, p, o = (float(rng.uniform(d0, d1)), float(rng.uniform(p0, p1)),
                        float(rng.uniform(s0, s1)))
+            lat = float(rng.uniform(*spec.lateral))
+            head = float(rng.uniform(*spec.heading))
         m = spec.phases[k % len(spec.phases)]
-        sc = Scenario(float(d), float(p), world={"start_offset": float(o)}, dt=spec.dt,
-                      t_max=spec.t_max, scan_phase=phase_seconds(m, spec.dt))
+        world: dict[str, Any] = {"start_offset": float(o)}
+        if lat:
+            world["start_lateral"] = lat
+        if head:
+            world["start_heading"] = head
+        sc = Scenario(float(d), float(p), world=world, dt=spec.dt, t_max=spec.t_max,
+                      scan_phase=phase_seconds(m, spec.dt), faults=witness_errors(spec, rng))
         ctrl = TableController(table, record=True)
         out = simulate(table, sc, record=False, controller=ctrl)
         broken = _broken_invariant(table, ctrl)
         if out.kind in ("collision", "controller_error") or broken is not None:
             w = {"d_mm": sc.d, "p_mm": sc.p, "start_offset_mm": float(o),
-                 "scan_phase_s": sc.scan_phase, "outcome": out.kind,
+                 "start_lateral_mm": lat, "start_heading_rad": head,
+                 "scan_phase_s": sc.scan_phase, "faults": list(sc.faults), "outcome": out.kind,
                  "replay": sc.replay_command(spec.rules)}
             if broken is not None:
                 w["invariant"], w["invariant_time_s"] = broken

@@ -300,11 +300,13 @@ class Reading:
     may_val: BoolArray
 
 
-def measure(r: RangeBox, range_min: float, range_max: float
-            ) -> tuple[IntArray, Reading]:
-    """The noise-free :meth:`sim.sensors.LidarModel.measure` of every candidate range:
-    no return outside ``[range_min, range_max]``, else rounded to 1 mm (``np.round``
-    is monotone, so the rounded ends enclose every rounded range).
+def measure(r: RangeBox, range_min: float, range_max: float, err_abs: float = 0.0,
+            err_rel: float = 0.0) -> tuple[IntArray, Reading]:
+    """The :meth:`sim.sensors.LidarModel.measure` of every candidate range: no return
+    where the true range is outside ``[range_min, range_max]``, else the range plus an
+    error of at most ``max(err_abs, err_rel * range)`` [mm] (default none), rounded to
+    1 mm (``np.round`` is monotone, so the rounded ends enclose every rounded range)
+    and clipped to the range.
 
     Overlapping candidates are joined; returns ``(lane, reading)``: the lane index of
     each resulting reading (a lane appears once per disjoint candidate), so the
@@ -344,6 +346,12 @@ def measure(r: RangeBox, range_min: float, range_max: float
     no_ret = np.concatenate(nans)
     may_nan = (lo < range_min) | (hi > range_max) | no_ret
     may_val = (lo <= range_max) & (hi >= range_min)
+    if err_abs or err_rel:
+        # r - max(a, k r) increases with r (k < 1): its least value is at r = lo
+        e_lo = np.nextafter(np.maximum(err_abs, err_rel * lo), np.inf)
+        e_hi = np.nextafter(np.maximum(err_abs, err_rel * hi), np.inf)
+        lo = np.nextafter(lo - e_lo, -np.inf)
+        hi = np.nextafter(hi + e_hi, np.inf)
     lo_r = np.clip(np.round(np.clip(lo, range_min, range_max)), range_min, range_max)
     hi_r = np.clip(np.round(np.clip(hi, range_min, range_max)), range_min, range_max)
     return lane, Reading(np.asarray(lo_r), np.asarray(hi_r), np.asarray(may_nan),

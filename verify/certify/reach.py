@@ -69,9 +69,23 @@ class ReachConfig:
         Paper layout [mm].
     max_lanes : int
         Lanes alive at once beyond which the reach gives up (the cells then unknown).
+    per_group : int
+        Lanes kept per cell, scan phase and state after each tick: more are joined
+        (hull, registers included) with the lanes of the nearest registers (0: never).
     slices : int
-        At every scan a lane is cut into this many lanes along x, so that a reading
-        (and the guard it decides) is enclosed over a finer box.
+        At a scan, a lane on which a guard that reads a beam is undecided is cut into
+        this many lanes along x, so that a reading (and the guard it decides) is
+        enclosed over a finer box.
+    laser_abs, laser_rel : float
+        Bounded laser error: every reading of a true range ``r`` [mm] may be off by up
+        to ``max(laser_abs, laser_rel * r)`` before the 1 mm rounding (the Hokuyo
+        datasheet: 10 mm below 1 m, 1 % above, is ``laser_abs=10, laser_rel=0.01``).
+    compass : float
+        Bounded compass error per reading [rad].
+    odometer_rel : float
+        Bounded odometer scale error per step: the measured distance of a step ``ds``
+        is ``ds (1 + k)`` with ``|k| <= odometer_rel``, so the odometer is off by up to
+        ``odometer_rel`` times the path length driven.
     """
 
     dt: float = 0.02
@@ -80,8 +94,13 @@ class ReachConfig:
     kerb_gap: float = 50.0
     kerb_depth: float = 150.0
     max_lanes: int = 400_000
+    per_group: int = 12
     slices: int = 6
     lidar: LidarModel = field(default_factory=LidarModel)
+    laser_abs: float = 0.0
+    laser_rel: float = 0.0
+    compass: float = 0.0
+    odometer_rel: float = 0.0
 
     @property
     def scan_steps(self) -> int:
@@ -158,9 +177,15 @@ class _Lanes:
         keys = parts[0].cols.keys()
         return _Lanes({k: np.concatenate([p.cols[k] for p in parts]) for k in keys})
 
-    def merge(self) -> _Lanes:
+    def merge(self, per_group: int = 0) -> _Lanes:
         """Join the lanes of equal cell, phase, state and registers: the hull of their
-        poses and readings (lanes that latched different values stay apart)."""
+        poses and readings (lanes that latched different values stay apart).
+
+        With ``per_group > 0``, a (cell, phase, state) group left with more lanes than
+        that is joined further into ``per_group`` lanes, each the hull (registers
+        included) of lanes adjacent in the order of their registers: the lanes that
+        latched nearly the same values are joined first.
+        """
         c = self.cols
         key = (c["cell"].astype(np.int64) * 64 + c["ph"]) * 256 + c["st"]
         regs = [c[k] for k in sorted(c) if k.startswith("r_")]
@@ -171,6 +196,18 @@ class _Lanes:
             rs = r[order]
             change |= rs[1:] != rs[:-1]
         starts = np.flatnonzero(np.r_[True, change])
+        if per_group > 0 and starts.size > per_group:
+            # rank of each distinct register set within its group -> bucket
+            gk = ks[starts]
+            gstart = np.flatnonzero(np.r_[True, gk[1:] != gk[:-1]])
+            gsize = np.diff(np.r_[gstart, gk.size])
+            big = gsize > per_group
+            if big.any():
+                gid = np.repeat(np.arange(gstart.size), gsize)
+                rank = np.arange(gk.size) - gstart[gid]
+                bucket = np.where(big[gid], rank * per_group // gsize[gid], rank)
+                keep = np.r_[True, (gid[1:] != gid[:-1]) | (bucket[1:] != bucket[:-1])]
+                starts = starts[keep]
         if starts.size == ks.size:
             return self
         out: dict[str, NDArray[Any]] = {}
@@ -308,16 +345,33 @@ class _Compiled:
         self.succ = {s.name: {tr.target for tr in table.outgoing(s.name)} for s in table.states}
         self.constants = {k: Interval.point(v) for k, v in table.constants.items()}
 
-    def beams_needed(self, horizon: int) -> dict[int, set[str]]:
-        """Per state code: the beams read within ``horizon`` transitions."""
-        out: dict[int, set[str]] = {}
+    def within(self, horizon: int) -> dict[str, set[str]]:
+        """Per state: the states within ``horizon`` transitions (itself included)."""
+        out: dict[str, set[str]] = {}
         for name in self.states:
             seen, frontier = {name}, {name}
             for _ in range(horizon):
                 frontier = {t for f in frontier for t in self.succ[f]} - seen
                 seen |= frontier
-            out[self.code[name]] = set().union(*(self.reads[x] for x in seen))
+            out[name] = seen
         return out
+
+    def guards_within(self, horizon: int) -> dict[int, list[tuple[Any, list[str]]]]:
+        """Per state code: the compiled guards that read a beam, of the states within
+        ``horizon`` transitions, with the beams each reads (in table order)."""
+        near = self.within(horizon)
+        out: dict[int, list[tuple[Any, list[str]]]] = {}
+        for name in self.states:
+            out[self.code[name]] = [(guard, beams)
+                                    for s in self.states if s in near[name]
+                                    for _tr, guard, _a, beams, _t in self.trans[self.code[s]]
+                                    if beams]
+        return out
+
+    def beams_needed(self, horizon: int) -> dict[int, set[str]]:
+        """Per state code: the beams read within ``horizon`` transitions."""
+        return {self.code[name]: set().union(*(self.reads[x] for x in near))
+                for name, near in self.within(horizon).items()}
 
 
 def _wrap(phi: Interval) -> Interval:
@@ -330,11 +384,14 @@ def _wrap(phi: Interval) -> Interval:
 
 
 def reach(table: Table, d: Interval, p: Interval, start: Interval,
-          cfg: ReachConfig | None = None) -> CellFacts:
+          cfg: ReachConfig | None = None, lateral: Interval | None = None,
+          heading: Interval | None = None) -> CellFacts:
     """Run the closed loop of ``table`` on every cell ``d x p`` [mm] with the moving car's
     front bumper starting ``start`` [mm] ahead of the rear car's rear bumper (the
     ``start_offset`` of :meth:`sim.world.World.paper`), for every scan phase of
-    ``cfg.phases``; noise-free sensors, straight start on the centreline.
+    ``cfg.phases``. The start pose is offset by ``lateral`` [mm] (towards the road) and
+    ``heading`` [rad] (default 0: on the centreline, straight); the sensor errors are
+    those bounded by ``cfg`` (default none).
 
     Returns
     -------
@@ -345,12 +402,13 @@ def reach(table: Table, d: Interval, p: Interval, start: Interval,
     comp = _Compiled(table)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         # infinite bounds are part of the arithmetic (a possibly parallel beam)
-        return _Reach(comp, d, p, start, cfg).run()
+        return _Reach(comp, d, p, start, cfg, lateral, heading).run()
 
 
 class _Reach:
     def __init__(self, comp: _Compiled, d: Interval, p: Interval, start: Interval,
-                 cfg: ReachConfig) -> None:
+                 cfg: ReachConfig, lateral: Interval | None = None,
+                 heading: Interval | None = None) -> None:
         self.comp, self.cfg = comp, cfg
         c = comp.table.constants
         self.veh = VehicleParams(W=c["W"], L=c["L"], l=c["l"], b=c["b"],
@@ -362,6 +420,12 @@ class _Reach:
         self.facts.invariant = {iid: np.zeros(n, dtype=bool) for iid, *_ in comp.invariants}
         # the start pose of World.paper: ((-p - L) + off) - (L - b), y = 0, phi = 0
         self.x0 = ((-p - Interval.point(v.L)) + start) - Interval.point(v.L - v.b)
+        zero = Interval.point(np.zeros(n))
+        # World.with_start(Pose(x, 0 + lateral, 0 + heading)): exact float additions
+        self.y0 = zero if lateral is None else Interval(
+            np.broadcast_to(lateral.lo, (n,)).copy(), np.broadcast_to(lateral.hi, (n,)).copy())
+        self.phi0 = zero if heading is None else Interval(
+            np.broadcast_to(heading.lo, (n,)).copy(), np.broadcast_to(heading.hi, (n,)).copy())
         x_end = 2 * v.L
         kerb_lo = Interval(np.minimum(self.x0.lo - v.L, (-p - Interval.point(v.L)).lo) - 2000.0,
                            np.maximum(self.x0.hi - v.L, (-p - Interval.point(v.L)).hi) - 2000.0)
@@ -377,6 +441,7 @@ class _Reach:
         self.mounts = scanner_mounts(v)
         self.steps = cfg.scan_steps
         self.needed = comp.beams_needed(self.steps + 1)
+        self.horizon_guards = comp.guards_within(self.steps + 1)
         self.trace: list[tuple[int, dict[str, int]]] | None = None
 
     # -- lanes -------------------------------------------------------------
@@ -392,9 +457,10 @@ class _Reach:
         }
         lanes = _Lanes(cols)
         lanes.set_iv("x", self.x0.take(cell))
-        lanes.set_iv("y", Interval.point(np.zeros(m)))
-        lanes.set_iv("phi", Interval.point(np.zeros(m)))
+        lanes.set_iv("y", self.y0.take(cell))
+        lanes.set_iv("phi", self.phi0.take(cell))
         lanes.set_iv("s", Interval.point(np.zeros(m)))
+        cols["path_hi"] = np.zeros(m)  # [mm] path length driven (odometer scale error)
         for r, init in comp.table.initial_registers.items():
             lanes.set_iv("r_" + r, Interval.point(np.full(m, init)))
         for b in comp.beams:
@@ -406,12 +472,53 @@ class _Reach:
     def scan(self, lanes: _Lanes, mask: BoolArray) -> _Lanes:
         """Fresh laser readings for the lanes in ``mask`` (their scan is due); a lane
         whose reading may jump (a beam at an obstacle's corner) is split, one lane
-        per disjoint candidate reading."""
+        per disjoint candidate reading.
+
+        The readings are enclosed over each lane's box first. A lane for which some
+        guard within the scan horizon that reads a beam is then undecided is cut
+        into ``cfg.slices`` lanes along x and read again, so that the reading (and
+        the guard it decides) is enclosed over a finer box. Slicing only sharpens
+        the enclosure: each slice holds a part of the box and the slices cover it.
+        """
         if not mask.any() or not self.comp.beams:
             return lanes
         idx = np.flatnonzero(mask)
         rest = lanes.take(np.flatnonzero(~mask))
-        sub = self.slice(lanes.take(idx), "x", self.cfg.slices)
+        sub = lanes.take(idx)
+        sub.cols["origin"] = np.arange(len(sub))
+        read = self.read(sub.take(np.arange(len(sub))))
+        if self.cfg.slices > 1 and len(read):
+            # every candidate reading of a coarse lane is read again from its slices
+            coarse = np.zeros(len(sub), dtype=bool)
+            coarse[read.cols["origin"][self.undecided(read)]] = True
+            if coarse.any():
+                fine = self.read(self.slice(sub.take(np.flatnonzero(coarse)), "x",
+                                            self.cfg.slices))
+                read = _Lanes.concat([read.take(np.flatnonzero(~coarse[read.cols["origin"]])),
+                                      fine])
+        del read.cols["origin"]
+        return _Lanes.concat([rest, read]) if len(rest) else read
+
+    def undecided(self, lanes: _Lanes) -> BoolArray:
+        """Lanes where a guard of a state within the scan horizon that reads a beam
+        is undecided (may hold and may fail, or its reading may be missing)."""
+        out = np.zeros(len(lanes), dtype=bool)
+        env_all = self.env(lanes)
+        for st in np.unique(lanes.cols["st"]):
+            idx = np.flatnonzero(lanes.cols["st"] == st)
+            env = {k: (v.take(idx) if np.ndim(v.lo) else v) for k, v in env_all.items()}
+            for guard, beams in self.horizon_guards[int(st)]:
+                g, _ = guard(env)
+                assert isinstance(g, Bool3)
+                bad = g.may_true & g.may_false
+                for b in beams:
+                    bad = bad | (lanes.cols["b_" + b + "_nan"][idx]
+                                 & lanes.cols["b_" + b + "_val"][idx])
+                out[idx] |= np.broadcast_to(bad, idx.shape)
+        return out
+
+    def read(self, sub: _Lanes) -> _Lanes:
+        """The readings of every beam over each lane's box (split at reading jumps)."""
         lm = self.cfg.lidar
         for b in self.comp.beams:
             # a lane that cannot read b before its next scan holds "any reading"
@@ -436,14 +543,15 @@ class _Reach:
             ox = x + c * Interval.point(mx) - s * Interval.point(my)
             oy = y + s * Interval.point(mx) + c * Interval.point(my)
             rb = geo.beam_range(ox, oy, phi + Interval.point(ang), edges)
-            which, rd = geo.measure(rb, lm.range_min, lm.range_max)
+            which, rd = geo.measure(rb, lm.range_min, lm.range_max, self.cfg.laser_abs,
+                                    self.cfg.laser_rel)
             sub = sub.take(which)
             for suffix, val in (("_lo", rd.lo), ("_hi", rd.hi), ("_nan", rd.may_nan),
                                 ("_val", rd.may_val)):
                 sub.cols["b_" + b + suffix] = val
             if keep is not None and len(keep):
                 sub = _Lanes.concat([keep, sub])
-        return _Lanes.concat([rest, sub]) if len(rest) else sub
+        return sub
 
     @staticmethod
     def slice(lanes: _Lanes, name: str, k: int) -> _Lanes:
@@ -471,10 +579,31 @@ class _Reach:
             env[r] = lanes.iv("r_" + r)
         for b in self.comp.beams:
             env[b] = lanes.iv("b_" + b)
-        env["heading"] = _wrap(lanes.iv("phi"))
-        s = lanes.iv("s")
+        env["heading"] = _wrap(self.compass_range(lanes.iv("phi")))
+        s = self.odometer_range(lanes)
         env["odometer"] = Interval(np.floor(s.lo + 1e-9), np.floor(s.hi + 1e-9))
         return env
+
+    def compass_range(self, phi: Interval) -> Interval:
+        """Every heading ``phi + e`` the compass may read, ``|e| <= cfg.compass`` [rad]
+        (before the wrap)."""
+        c = self.cfg.compass
+        if c == 0.0:
+            return phi
+        return Interval(np.nextafter(phi.lo - c, -np.inf), np.nextafter(phi.hi + c, np.inf))
+
+    def odometer_error(self, lanes: _Lanes) -> FloatArray:
+        """[mm] the most the measured distance may be off (scale error times path)."""
+        return np.asarray(np.nextafter(self.cfg.odometer_rel * lanes.cols["path_hi"] * (1 + 1e-12),
+                                       np.inf))
+
+    def odometer_range(self, lanes: _Lanes) -> Interval:
+        """Every measured distance [mm] the odometer may count (before the ticks)."""
+        s = lanes.iv("s")
+        if self.cfg.odometer_rel == 0.0:
+            return s
+        e = self.odometer_error(lanes)
+        return Interval(np.nextafter(s.lo - e, -np.inf), np.nextafter(s.hi + e, np.inf))
 
     # -- one controller tick ------------------------------------------------
     def tick(self, lanes: _Lanes) -> tuple[_Lanes, Interval, Interval]:
@@ -519,7 +648,7 @@ class _Reach:
         if not parts:
             none = Interval.point(np.zeros(0))
             return lanes.take(np.zeros(0, dtype=np.intp)), none, none
-        out = _Lanes.concat(parts).merge()
+        out = _Lanes.concat(parts).merge(self.cfg.per_group)
         speed, steer = self.outputs(out)
         self.invariants(out, speed, steer)
         return out, speed, steer
@@ -551,8 +680,9 @@ class _Reach:
                 # heading = wrap(phi), the identity up to rounding where phi is in (-pi, pi)
                 phi = cur.iv("phi")
                 ok = (phi.lo > -math.pi + 1e-6) & (phi.hi < math.pi - 1e-6)
-                lo = np.where(ok, np.maximum(phi.lo, v.lo - 1e-14), phi.lo)
-                hi = np.where(ok, np.minimum(phi.hi, v.hi + 1e-14), phi.hi)
+                c = self.cfg.compass
+                lo = np.where(ok, np.maximum(phi.lo, v.lo - c - 1e-14 - 1e-15 * c), phi.lo)
+                hi = np.where(ok, np.minimum(phi.hi, v.hi + c + 1e-14 + 1e-15 * c), phi.hi)
                 keep &= lo <= hi
                 cur.cols["phi_lo"], cur.cols["phi_hi"] = np.minimum(lo, hi), hi
                 env[name] = Interval(np.maximum(env[name].lo, v.lo), np.minimum(env[name].hi,
@@ -562,8 +692,9 @@ class _Reach:
                 # odometer = floor(s + 1e-9): an integer in [ceil(lo), floor(hi)]
                 a, b = np.ceil(v.lo - 1e-9), np.floor(v.hi + 1e-9)
                 s_ = cur.iv("s")
-                lo = np.maximum(s_.lo, a - 1e-9 - 1e-12 * np.abs(a))
-                hi = np.minimum(s_.hi, b + 1.0 - 1e-9 + 1e-12 * np.abs(b))
+                e = self.odometer_error(cur) if self.cfg.odometer_rel else 0.0
+                lo = np.maximum(s_.lo, a - e - 1e-9 - 1e-12 * np.abs(a))
+                hi = np.minimum(s_.hi, b + e + 1.0 - 1e-9 + 1e-12 * np.abs(b))
                 keep &= lo <= hi
                 cur.cols["s_lo"], cur.cols["s_hi"] = np.minimum(lo, hi), hi
                 env[name] = Interval(np.maximum(env[name].lo, a), np.minimum(env[name].hi, b))
@@ -740,6 +871,8 @@ class _Reach:
         lanes.set_iv("y", y1)
         lanes.set_iv("phi", p1)
         lanes.set_iv("s", lanes.iv("s") + ds)
+        lanes.cols["path_hi"] = np.nextafter(lanes.cols["path_hi"]
+                                             + np.maximum(np.abs(ds.lo), np.abs(ds.hi)), np.inf)
         step = k + 1
         ph = lanes.cols["ph"]
         due = (step >= ph) & ((step - ph) % self.steps == 0)
