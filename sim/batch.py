@@ -14,7 +14,8 @@ vehicle, the step ``dt`` and the sensor models. Per step, in the order of
    :func:`sim.vehicle.step_euler_np`);
 4. collision check without tunnelling (below); a hit ends the lane as
    ``collision`` at the contact time;
-5. odometer, laser scans at the scanner rate (hold in between), clearances;
+5. odometer, laser scans at the scanner rate (hold in between; each lane at its
+   own scan phase), clearances;
 6. lanes whose reference passed ``x_end`` end as ``refused``.
 
 Finished lanes are retired by compaction, so the arrays only hold running lanes.
@@ -49,6 +50,15 @@ computed for a few percent of the poses. The minimum is that of the same
 exact distances; a pose whose bound is within ``1e-9`` mm of the minimum is
 not evaluated (so the minimum is exact to that).
 
+Scan timing
+-----------
+Each lane has its own scan phase (``run_batch(scan_phase=...)``) and scans as
+:meth:`sim.sensors.SensorSuite.update` decides: at the first step whose time
+``t = k dt`` satisfies ``t >= phase + j / scan_rate_hz - 1e-9`` for its next
+scan ``j`` (at most one scan per step), with the same float operations; before
+its first scan a lane holds ``NO_RETURN`` (NaN) ranges. Lanes whose scans fall
+on different steps are scanned separately (see :class:`sim.batch_sensors.LaneSensors`).
+
 Numerics
 --------
 The lanes use the vectorised functions of :mod:`sim` (``step_arc_np``, the
@@ -63,9 +73,10 @@ Noise
 With ``noise=True`` each lane gets its own ``numpy.random.default_rng(seed)``
 and draws in the reference's order: 6 laser values per scan (beam order of
 the sensor config), then one compass value per controller tick. Because
-every running lane consumes the same number of draws per step, each lane's
-values are pre-drawn in blocks from its own generator, so a noisy lane sees
-exactly the numbers the reference run with the same seed sees. Not
+each lane's values are pre-drawn in blocks from its own generator and read
+at the lane's own position (lanes with different scan phases draw their
+laser values at different steps), a noisy lane sees exactly the numbers the
+reference run with the same seed sees. Not
 supported in the batch (use :func:`sim.loop.run`): faults, odometer slip
 noise (``slip_sigma > 0``) and controller rates other than every step.
 
@@ -170,6 +181,7 @@ def run_batch(
     sensors: SensorConfig | None = None,
     integrator: Literal["arc", "euler"] = "arc",
     track_clearance: bool = True,
+    scan_phase: float | ArrayLike | None = None,
 ) -> BatchResult:
     """Drive ``controller``'s lanes, lane ``i`` in ``worlds[i]``, until every lane has ended.
 
@@ -198,6 +210,12 @@ def run_batch(
         holds only what the collision tiers computed (an upper bound of the
         true minimum; exact below a few mm, where the tiers look) and the run
         is faster; collision verdicts are unchanged.
+    scan_phase : float or array_like, optional
+        Time of the first laser scan [s], scalar or per lane, each in
+        ``[0, 1 / scan_rate_hz)`` (:attr:`sim.sensors.LidarModel.scan_phase`);
+        default ``sensors.lidar.scan_phase`` for every lane. Lane ``i`` scans as
+        ``sim.loop.run`` with ``LidarModel(scan_phase=scan_phase[i])`` does (see
+        *Scan timing* in the module docstring).
 
     Returns
     -------
@@ -215,8 +233,25 @@ def run_batch(
         raise ValueError("t_max must be finite and >= 0")
     if noise and cfg.odometer.slip_sigma > 0:
         raise ValueError("run_batch does not model odometer slip noise; use sim.loop.run")
+    phases = _scan_phases(cfg, scan_phase, n_all)
     res = empty_result(n_all, bw.poly.shape[1])
     if n_all == 0:
         return res
     return BatchLoop(controller, bw, veh, cfg, dt, tmax, noise, seeds, integrator,
-                     track_clearance, res).run()
+                     track_clearance, res, phases).run()
+
+
+def _scan_phases(cfg: SensorConfig, scan_phase: float | ArrayLike | None,
+                 n: int) -> FloatArray:
+    """The scan phase [s] of every lane, checked as :class:`sim.sensors.LidarModel` checks
+    its ``scan_phase``: 0, or in ``(0, 1 / scan_rate_hz)``."""
+    if scan_phase is None:
+        return np.full(n, float(cfg.lidar.scan_phase))
+    phases = np.array(np.broadcast_to(np.asarray(scan_phase, dtype=float), (n,)))
+    rate = cfg.lidar.scan_rate_hz
+    period = 0.0 if rate is None else 1.0 / rate
+    ok = (phases == 0.0) | ((phases > 0.0) & (phases < period))
+    if not ok.all():
+        bad = float(phases[~ok][0])
+        raise ValueError(f"scan_phase must be in [0, 1 / scan_rate_hz), got {bad!r}")
+    return phases

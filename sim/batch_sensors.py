@@ -82,10 +82,16 @@ def beam_ranges_lanes(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: Ve
     ndarray, shape (n, len(names))
         ``inf`` where the beam hits nothing.
     """
+    return _beam_ranges_edges(x, y, phi, vehicle, world.edges_t, names)
+
+
+def _beam_ranges_edges(x: FloatArray, y: FloatArray, phi: FloatArray, vehicle: VehicleParams,
+                       edges_t: FloatArray, names: tuple[str, ...]) -> FloatArray:
+    """:func:`beam_ranges_lanes` against ``edges_t`` (``BatchWorld.edges_t`` of the lanes)."""
     mx, my, ang = beam_geometry(vehicle, names)
     n = x.shape[0]
     out = np.empty((n, len(names)))
-    ax, ay, ex, ey = world.edges_t  # (M, n) each
+    ax, ay, ex, ey = edges_t  # (M, n) each
     m = ax.shape[0]
     if n == 0 or m == 0:
         out[:] = np.inf
@@ -142,34 +148,76 @@ class _Presampled:
 
     Duck-types the one ``Generator`` method the sensor models call,
     ``standard_normal(shape)``, returning for a shape ``(n, k)`` (or ``(n,)``)
-    the next ``k`` (or 1) values of every lane's stream.
+    the next ``k`` (or 1) values of every lane's stream; :meth:`lanes` gives the
+    same for a subset of the lanes (the lanes whose laser scan is due, when the
+    lanes' scan phases differ). Every lane keeps its own read position in the
+    buffer, so each lane consumes its own stream in its own order, exactly as the
+    reference's generator would.
     """
 
     def __init__(self, seeds: Sequence[int | None], block: int = 512) -> None:
         self.gens = [np.random.default_rng(s) for s in seeds]
         self.block = block
         self.buf = np.empty((len(self.gens), 0))
-        self.pos = 0
+        self.pos = np.zeros(len(self.gens), dtype=np.int64)
 
     def _need(self, k: int) -> None:
-        if self.pos + k <= self.buf.shape[1]:
+        """Make room for ``k`` more values of the lane furthest ahead."""
+        if not self.gens:
             return
-        fresh = np.stack([g.standard_normal(self.block) for g in self.gens]) if self.gens \
-            else np.empty((0, self.block))
-        self.buf = np.concatenate([self.buf[:, self.pos:], fresh], axis=1)
-        self.pos = 0
+        lo, hi = int(self.pos.min()), int(self.pos.max())
+        if hi + k <= self.buf.shape[1]:
+            return
+        kept = self.buf[:, lo:]
+        self.pos = self.pos - lo
+        while kept.shape[1] < hi - lo + k:
+            fresh = np.stack([g.standard_normal(self.block) for g in self.gens])
+            kept = np.concatenate([kept, fresh], axis=1)
+        self.buf = kept
 
     def standard_normal(self, shape: Any = None) -> FloatArray:
         shp = (shape,) if isinstance(shape, int) else tuple(shape)
         k = 1 if len(shp) == 1 else int(np.prod(shp[1:]))
         self._need(k)
-        out = self.buf[:, self.pos:self.pos + k]
-        self.pos += k
+        pos = self.pos
+        if pos.size == 0:
+            return np.empty(shp)
+        p0 = int(pos[0])
+        if (pos == p0).all():  # the lanes in step: one slice
+            out = self.buf[:, p0:p0 + k]
+        else:
+            out = self.buf[np.arange(pos.size)[:, None], pos[:, None] + np.arange(k)]
+        self.pos = pos + k
         return np.asarray(out.reshape(shp), dtype=float)
+
+    def draw(self, idx: IntArray, k: int) -> FloatArray:
+        """The next ``k`` values of the lanes ``idx``, shape ``(len(idx), k)``."""
+        self._need(k)
+        out = self.buf[idx[:, None], self.pos[idx][:, None] + np.arange(k)]
+        self.pos[idx] += k
+        return np.asarray(out, dtype=float)
+
+    def lanes(self, idx: IntArray) -> _LaneDraws:
+        """A ``standard_normal(shape)`` source of the lanes ``idx`` only."""
+        return _LaneDraws(self, idx)
 
     def take(self, idx: IntArray) -> None:
         self.gens = [self.gens[int(i)] for i in idx]
         self.buf = self.buf[idx]
+        self.pos = self.pos[idx]
+
+
+class _LaneDraws:
+    """:meth:`_Presampled.standard_normal` for a subset of the lanes (rows in ``idx`` order)."""
+
+    def __init__(self, src: _Presampled, idx: IntArray) -> None:
+        self.src = src
+        self.idx = idx
+
+    def standard_normal(self, shape: Any = None) -> FloatArray:
+        shp = (shape,) if isinstance(shape, int) else tuple(shape)
+        k = 1 if len(shp) == 1 else int(np.prod(shp[1:]))
+        return self.src.draw(self.idx, k).reshape(shp)
 
 
 # ------------------------------------------------------------------ the sensor stage
@@ -188,15 +236,32 @@ class LaneSensors:
         every beam is cast.
     rng : _Presampled, optional
         The lanes' noise streams; ``None`` for noise off.
+    phases : ndarray, shape (n,)
+        Scan phase [s] per lane (:attr:`sim.sensors.LidarModel.scan_phase`, one
+        per lane; ``cfg.lidar.scan_phase`` is not read).
 
     Attributes
     ----------
     scan_period : float or None
         Scanner period [s]; ``None`` scans every step.
+    phase, scan_index, next_scan : ndarray, shape (n,)
+        Per running lane: its scan phase [s], the scans it has taken, and the
+        time of its next scan [s], ``phase + scan_index * scan_period``.
+
+    Notes
+    -----
+    The scan schedule is :meth:`sim.sensors.SensorSuite.update`'s, per lane: a
+    lane scans at time ``t`` when ``t >= next_scan - 1e-9`` (at most once per
+    step), then ``scan_index += 1`` and ``next_scan = phase + scan_index *
+    period``, with the same float operations, so the batch scans at exactly the
+    steps the reference does. Before a lane's first scan its held ranges are
+    ``NO_RETURN`` (NaN), as the reference's. A lane that does not scan in a step
+    draws no laser noise in it.
     """
 
     def __init__(self, cfg: SensorConfig, vehicle: VehicleParams,
-                 reads: Collection[str] | None, rng: _Presampled | None) -> None:
+                 reads: Collection[str] | None, rng: _Presampled | None,
+                 phases: FloatArray) -> None:
         self.vehicle = vehicle
         self.lidar, self.compass, self.odo = cfg.lidar, cfg.compass, cfg.odometer
         self.beams = cfg.beams
@@ -207,41 +272,59 @@ class LaneSensors:
         self.meas_rng = cast(np.random.Generator, rng) if rng is not None else None
         lidar = self.lidar
         self.scan_period = None if lidar.scan_rate_hz is None else 1.0 / lidar.scan_rate_hz
-        self.scan_index = 0
-        self.next_scan = 0.0
+        self.phase = np.array(phases, dtype=float)
+        self.scan_index = np.zeros(self.phase.shape[0], dtype=np.int64)
+        self.next_scan = self.phase.copy()
 
-    def scan(self, x: FloatArray, y: FloatArray, phi: FloatArray,
-             world: BatchWorld) -> FloatArray:
-        """Readings ``(beams, n)`` [mm]; beams the controller never reads are not cast."""
+    def scan(self, x: FloatArray, y: FloatArray, phi: FloatArray, world: BatchWorld,
+             rng: np.random.Generator | None = None,
+             lanes: IntArray | None = None) -> FloatArray:
+        """Readings ``(beams, n)`` [mm]; beams the controller never reads are not cast.
+
+        ``lanes``: scan only these lanes (``x, y, phi`` are theirs, ``world`` holds all
+        lanes); ``rng`` is their noise source (default every lane's).
+        """
         true = np.full((x.shape[0], len(self.beams)), np.inf)
         if self.cast_beams:
-            true[:, self.cast_cols] = beam_ranges_lanes(x, y, phi, self.vehicle, world,
-                                                        self.cast_beams)
+            edges = world.edges_t if lanes is None else world.edges_t[:, :, lanes]
+            true[:, self.cast_cols] = _beam_ranges_edges(x, y, phi, self.vehicle, edges,
+                                                         self.cast_beams)
         # measured lane-major (the noise draws' order), kept beam-major (contiguous readings)
-        return np.ascontiguousarray(self.lidar.measure(true, self.meas_rng).T)
+        src = rng if rng is not None else self.meas_rng
+        return np.ascontiguousarray(self.lidar.measure(true, src).T)
 
     def first_scan(self, x: FloatArray, y: FloatArray, phi: FloatArray,
                    world: BatchWorld) -> FloatArray:
-        """The scan at ``t = 0``; the next one is due one scanner period later."""
-        ranges = self.scan(x, y, phi, world)
-        self.scan_index = 1
-        self.next_scan = self.scan_index * self.scan_period if self.scan_period is not None \
-            else 0.0
-        return ranges
+        """The held ranges at ``t = 0``: a scan for the lanes due then (phase 0), NaN
+        (no scan yet) for the others."""
+        held = np.full((len(self.beams), x.shape[0]), np.nan)
+        ranges = self.scan_if_due(0.0, x, y, phi, world, held)
+        return held if ranges is None else ranges
 
     def scan_if_due(self, t: float, x: FloatArray, y: FloatArray, phi: FloatArray,
-                    world: BatchWorld) -> FloatArray | None:
-        """A new scan if one is due at ``t`` [s], else ``None``.
+                    world: BatchWorld, held: FloatArray) -> FloatArray | None:
+        """The new held ranges ``(beams, n)`` if a scan is due at ``t`` [s] for some
+        lane, else ``None``; ``held`` (not modified) are the ranges held so far.
 
         Without a scanner rate a scan is due every step.
         """
-        if self.scan_period is None or t >= self.next_scan - 1e-9:
+        if self.scan_period is None:
+            return self.scan(x, y, phi, world)
+        due = t >= self.next_scan - 1e-9
+        if not due.any():
+            return None
+        if due.all():
             ranges = self.scan(x, y, phi, world)
-            if self.scan_period is not None:
-                self.scan_index += 1
-                self.next_scan = self.scan_index * self.scan_period
-            return ranges
-        return None
+        else:
+            idx = np.flatnonzero(due)
+            src = (cast(np.random.Generator, self.rng.lanes(idx)) if self.rng is not None
+                   else None)
+            ranges = held.copy()
+            ranges[:, idx] = self.scan(x[idx], y[idx], phi[idx], world, src, idx)
+        self.scan_index = np.where(due, self.scan_index + 1, self.scan_index)
+        self.next_scan = np.where(due, self.phase + self.scan_index * self.scan_period,
+                                  self.next_scan)
+        return ranges
 
     def readings(self, ranges: FloatArray, phi: FloatArray,
                  s_meas: FloatArray) -> dict[str, FloatArray]:
@@ -266,6 +349,9 @@ class LaneSensors:
         return readings
 
     def take(self, idx: IntArray) -> None:
-        """Keep only the lanes ``idx`` (their noise streams; compaction)."""
+        """Keep only the lanes ``idx`` (their noise streams and scan schedules; compaction)."""
+        self.phase = self.phase[idx]
+        self.scan_index = self.scan_index[idx]
+        self.next_scan = self.next_scan[idx]
         if self.rng is not None:
             self.rng.take(idx)

@@ -80,7 +80,7 @@ class BatchLoop:
                  cfg: SensorConfig, dt: float, tmax: FloatArray, noise: bool,
                  seeds: Sequence[int | None] | None,
                  integrator: Literal["arc", "euler"], track_clearance: bool,
-                 res: BatchResult) -> None:
+                 res: BatchResult, scan_phase: FloatArray | None = None) -> None:
         n_all = bw.n
         self.controller = controller
         self.bw = bw
@@ -94,7 +94,9 @@ class BatchLoop:
         reads = getattr(controller, "reads", None)
         if noise:
             rng = _Presampled(list(seeds) if seeds is not None else [0] * n_all)
-        self.sensors = LaneSensors(cfg, veh, reads, rng)
+        phases = (np.full(n_all, float(cfg.lidar.scan_phase)) if scan_phase is None
+                  else scan_phase)
+        self.sensors = LaneSensors(cfg, veh, reads, rng, phases)
         self.checkers: dict[int, CollisionChecker] = {}
         self.r_max = math.hypot(max(veh.L - veh.b, veh.b), veh.W / 2)
         self.ref_checks = 0
@@ -351,7 +353,7 @@ class BatchLoop:
             self.s_meas = self.s_meas + mv.v * self.dt
         self.k += 1
         ranges = self.sensors.scan_if_due(self.k * self.dt, self.x, self.y, self.phi,
-                                          self.world)
+                                          self.world, self.ranges)
         if ranges is not None:
             self.ranges = ranges
 

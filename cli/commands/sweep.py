@@ -20,7 +20,7 @@ def add_parser(sub: Any) -> None:
         description="Run RULES by the batch kernel on the paper layout for every (d, p) cell "
         "and classify each run: parked-ok, parked-short, refused, collision, timeout, error. "
         "Defaults (section 5): d from 0.15 W to 0.40 W in 1 mm steps, p from p_min to 2 L in "
-        "100 steps, noise off, one run per cell.",
+        "100 steps, noise off, one run per cell, the first laser scan at t = 0.",
     )
     p.add_argument("rules", metavar="RULES", help="rule file or bundled table name")
     p.add_argument("--d", metavar="A:B:N", help="lateral distances [mm]: N values from A to B "
@@ -30,6 +30,11 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--seeds", type=int, default=1, metavar="K",
                    help="runs per cell (seeds 0..K-1); the CSV then holds rates")
     p.add_argument("--noise", action="store_true", help="sensor noise on (default off)")
+    p.add_argument("--scan-phase", default="0", metavar="S|random",
+                   help="time of the first laser scan of every run [s], in [0, 0.1) (default "
+                   "0), or 'random': a phase per run drawn from its seed and cell (numpy "
+                   "default_rng([seed, bits(d), bits(p)]), times 0.1 s); the CSV records "
+                   "each run's phase and the seed-0 run's replay command")
     p.add_argument("--world", action="append", default=[], metavar="KEY=VALUE",
                    help="paper-layout option, as for 'baliza sim'")
     p.add_argument("--dt", type=float, default=0.02, help="simulator step [s]")
@@ -77,6 +82,24 @@ def parse_range(text: str, what: str) -> tuple[float, float, int]:
     return lo, hi, n
 
 
+def parse_phase(text: str) -> float | str:
+    """``--scan-phase``: a number in ``[0, 0.1)`` [s] or ``"random"``; raises ``UsageError``."""
+    from baliza.main import UsageError
+    from baliza.verify.sweep.grid import RANDOM, SCAN_PERIOD
+
+    if text.strip().lower() == RANDOM:
+        return RANDOM
+    try:
+        phase = float(text)
+    except ValueError:
+        raise UsageError(f"--scan-phase: must be a number in [0, {SCAN_PERIOD:g}) s or "
+                         f"'{RANDOM}', got {text!r}") from None
+    if not (math.isfinite(phase) and 0.0 <= phase < SCAN_PERIOD):
+        raise UsageError(f"--scan-phase: must be in [0, {SCAN_PERIOD:g}) s (or '{RANDOM}'), "
+                         f"got {text!r}")
+    return phase + 0.0  # -0.0 -> 0.0
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from baliza.main import UsageError
     from baliza.rules import load
@@ -106,6 +129,7 @@ def _check_options(args: argparse.Namespace) -> tuple[Range | None, Range | None
 
     d_range = parse_range(args.d, "d") if args.d else None
     p_range = parse_range(args.p, "p") if args.p else None
+    args.scan_phase = parse_phase(args.scan_phase)
     opt.integer("seeds", args.seeds, lo=1, hi=opt.MAX_RUNS)
     opt.time_step(args.dt, args.t_max)
     opt.integer("chunk", args.chunk, lo=1, hi=opt.MAX_RUNS)
@@ -147,7 +171,7 @@ def _spec(args: argparse.Namespace, table: Any, d_range: Range | None,
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     spec = SweepSpec(args.rules, linspace(d_lo, d_hi, n_d), linspace(p_lo, p_hi, n_p),
                      seeds=args.seeds, noise=args.noise, world=tuple(sorted(world.items())),
-                     dt=args.dt, t_max=args.t_max)
+                     dt=args.dt, t_max=args.t_max, scan_phase=args.scan_phase)
     return spec, workers
 
 

@@ -174,7 +174,8 @@ def simulate_batch(table: Table, scenarios: Sequence[Scenario], *,
     """Run ``table`` on every scenario with the batch kernel (see the module docstring).
 
     Scenarios are grouped by ``(noise, dt)``; each group is one
-    :func:`sim.batch.run_batch` call. Scenarios with faults are run by
+    :func:`sim.batch.run_batch` call, every lane with its scenario's
+    ``scan_phase``. Scenarios with faults are run by
     :func:`verify.closedloop.simulate`. ``track_clearance=False`` skips the
     exact minimum-clearance bookkeeping (see :func:`sim.batch.run_batch`).
     ``controller`` builds the batch controller of each group (default
@@ -202,7 +203,8 @@ def simulate_batch(table: Table, scenarios: Sequence[Scenario], *,
         kc = (controller or KernelController)(table)
         sub = run_batch(kc, [w for i in idx if (w := worlds[i]) is not None], vehicle=veh, dt=dt,
                         t_max=[scs[i].t_max for i in idx], noise=noise,
-                        seeds=[scs[i].seed for i in idx], track_clearance=track_clearance)
+                        seeds=[scs[i].seed for i in idx], track_clearance=track_clearance,
+                        scan_phase=[scs[i].scan_phase for i in idx])
         rec = kc.record()
         ia = np.asarray(idx)
         for name in ("kind", "time_s", "x", "y", "phi", "state", "last_fired", "first_change_t",

@@ -5,6 +5,21 @@ lanes (:func:`baliza.verify.sweep.batch.simulate_batch`) on local worker process
 or a Dask cluster (:mod:`baliza.verify.sweep.executors`), appending each finished
 chunk to a CSV (so ``--resume`` loses nothing) and classifying every run into one
 of :data:`baliza.verify.sweep.batch.CLASSES`.
+
+Scan phase
+----------
+``SweepSpec.scan_phase`` is the time of the first laser scan [s] of every run
+(:attr:`baliza.sim.sensors.LidarModel.scan_phase`, in ``[0, 0.1)``), or
+``"random"``: each run (cell ``(d, p)``, seed ``s``) then gets its own phase,
+:func:`random_phase`::
+
+    0.1 * numpy.random.default_rng([s, bits(d), bits(p)]).random()
+
+where ``bits(x)`` is the IEEE-754 binary64 pattern of ``x`` [mm] read as an
+unsigned 64-bit integer. The phase is a function of the run alone (not of the
+grid, the chunking or the worker), so the same sweep draws the same phases, and
+every row records them (column ``scan_phase``) with the ``baliza sim`` command
+of its seed-0 run (column ``replay``).
 """
 
 
@@ -16,6 +31,7 @@ import io
 import json
 import math
 import os
+import struct
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -63,6 +79,10 @@ class SweepSpec:
         Extra ``World.paper`` options (see :data:`verify.closedloop.WORLD_KEYS`).
     dt, t_max : float
         Simulator step and time limit [s].
+    scan_phase : float or "random"
+        Time of the first laser scan of every run [s], in ``[0, 0.1)``; or
+        ``"random"``: a phase per run, :func:`random_phase` (see *Scan phase*
+        in the module docstring).
     """
 
     rules: str
@@ -73,10 +93,49 @@ class SweepSpec:
     world: tuple[tuple[str, Any], ...] = ()
     dt: float = 0.02
     t_max: float = 120.0
+    scan_phase: float | str = 0.0
+
+    def __post_init__(self) -> None:
+        if self.scan_phase != RANDOM:
+            if isinstance(self.scan_phase, str) or not _phase_ok(float(self.scan_phase)):
+                raise ValueError(f"scan_phase must be in [0, {SCAN_PERIOD}) s or "
+                                 f"{RANDOM!r}, got {self.scan_phase!r}")
 
     def cells(self) -> list[tuple[float, float]]:
         """All ``(d, p)`` cells, d-major."""
         return [(d, p) for d in self.d_values for p in self.p_values]
+
+    def phase(self, d: float, p: float, seed: int) -> float:
+        """The scan phase [s] of the run of cell ``(d, p)`` with ``seed``."""
+        if self.scan_phase == RANDOM:
+            return random_phase(d, p, seed)
+        return float(self.scan_phase)
+
+
+#: ``SweepSpec.scan_phase`` for a phase drawn per run (:func:`random_phase`)
+RANDOM = "random"
+#: Scanner period [s] (10 Hz, :class:`baliza.sim.sensors.LidarModel`): phases lie in [0, it)
+SCAN_PERIOD = 0.1
+
+
+def _phase_ok(phase: float) -> bool:
+    return math.isfinite(phase) and 0.0 <= phase < SCAN_PERIOD
+
+
+def random_phase(d: float, p: float, seed: int) -> float:
+    """The scan phase [s] of the run of cell ``(d, p)`` [mm] with ``seed`` under
+    ``scan_phase="random"``: ``0.1 * default_rng([seed, bits(d), bits(p)]).random()``,
+    ``bits`` the binary64 pattern of the float as an unsigned integer; in ``[0, 0.1)``.
+
+    >>> random_phase(65.0, 900.0, 0) == random_phase(65.0, 900.0, 0)
+    True
+    >>> 0.0 <= random_phase(65.0, 900.0, 1) < 0.1
+    True
+    """
+    (bd,) = struct.unpack("<Q", struct.pack("<d", float(d)))
+    (bp,) = struct.unpack("<Q", struct.pack("<d", float(p)))
+    phase = SCAN_PERIOD * float(np.random.default_rng([int(seed), bd, bp]).random())
+    return min(phase, math.nextafter(SCAN_PERIOD, 0.0))
 
 
 def default_ranges(table: Table) -> tuple[tuple[float, float, int], tuple[float, float, int]]:
@@ -118,12 +177,18 @@ def _table(rules: str) -> Table:
 def run_chunk(spec: SweepSpec, cells: Sequence[tuple[float, float]]) -> list[dict[str, Any]]:
     """Run the cells of one chunk (all seeds) as one batch; one CSV row per cell.
 
+    Column ``scan_phase`` holds the scan phase [s] of the cell's runs: one value
+    when all have it, else one per seed ``0 .. seeds-1`` joined by ``;``; column
+    ``replay`` the ``baliza sim`` command of its seed-0 run (with ``--scan-phase``
+    when the phase is not 0).
+
     A top-level function of plain arguments, so process pools and Dask can
     ship it.
     """
     table = _table(spec.rules)
     world = dict(spec.world)
-    scs = [Scenario(d, p, noise=spec.noise, seed=s, world=world, dt=spec.dt, t_max=spec.t_max)
+    scs = [Scenario(d, p, noise=spec.noise, seed=s, world=world, dt=spec.dt, t_max=spec.t_max,
+                    scan_phase=spec.phase(d, p, s))
            for d, p in cells for s in range(spec.seeds)]
     run = simulate_batch(table, scs)
     rows = []
@@ -153,6 +218,10 @@ def run_chunk(spec: SweepSpec, cells: Sequence[tuple[float, float]]) -> list[dic
             ok = vals[np.isfinite(vals)]
             row[name] = f"{float(ok.mean()):.6g}" if ok.size else "nan"
         row["states"] = "->".join(run.states[ia[0]])
+        phases = [scs[i].scan_phase for i in lanes]
+        row["scan_phase"] = (repr(phases[0]) if len(set(phases)) == 1
+                             else ";".join(repr(v) for v in phases))
+        row["replay"] = scs[ci * spec.seeds].replay_command(spec.rules)
         rows.append(row)
     return rows
 
@@ -160,7 +229,7 @@ def run_chunk(spec: SweepSpec, cells: Sequence[tuple[float, float]]) -> list[dic
 def csv_columns() -> list[str]:
     """Columns of the sweep CSV, in order."""
     return (["d", "p", "outcome", "runs"] + [f"rate_{c}" for c in CLASSES]
-            + [m for m, _ in CSV_METRICS] + ["states", "sweep"])
+            + [m for m, _ in CSV_METRICS] + ["states", "scan_phase", "replay", "sweep"])
 
 
 class ResumeMismatch(ValueError):
@@ -186,7 +255,7 @@ def spec_stamp(spec: SweepSpec) -> dict[str, Any]:
             "grid": [len(spec.d_values), len(spec.p_values)],
             "grid_sha256": hashlib.sha256(grid.encode()).hexdigest(),
             "seeds": spec.seeds, "noise": spec.noise, "world": [list(w) for w in spec.world],
-            "dt": spec.dt, "t_max": spec.t_max}
+            "dt": spec.dt, "t_max": spec.t_max, "scan_phase": spec.scan_phase}
 
 
 def sweep_id(spec: SweepSpec) -> str:
@@ -230,6 +299,8 @@ def _valid_row(row: dict[str, str | None]) -> bool:
         float(row["runs"] or "")
         for c in CLASSES:
             float(row[f"rate_{c}"] or "")
+        if not all(_phase_ok(float(v)) for v in (row["scan_phase"] or "").split(";")):
+            return False
     except ValueError:
         return False
     return True
@@ -268,8 +339,9 @@ def read_resume(path: str | os.PathLike[str], spec: SweepSpec | None,
         if sid is not None and row["sweep"] != sid:
             raise ResumeMismatch(
                 f"{path} holds rows of another sweep (sweep id {row['sweep']}, this sweep "
-                f"{sid}: the table's SHA-256, the grid, seeds, noise, world, dt or t_max "
-                "differ); resume with the same table and options, or write a new --out")
+                f"{sid}: the table's SHA-256, the grid, seeds, noise, world, dt, t_max "
+                "or scan phase differ); resume with the same table and options, or write a "
+                "new --out")
         key = _key(row["d"], row["p"])
         if (cells is not None and key not in cells) or key in kept:
             dropped += 1
