@@ -358,7 +358,7 @@ def dask_runner(scheduler: str | None, workers: int, connect_timeout: float = 10
     """Chunks on a Dask cluster (a new ``LocalCluster`` without ``scheduler``)."""
     from distributed import Client, LocalCluster
 
-    from baliza.verify.sweep.executors import _connect
+    from baliza.verify.sweep.executors import _connect, submit_chunks
 
     if scheduler is not None:
         _connect(Client, scheduler, connect_timeout).close()
@@ -372,7 +372,8 @@ def dask_runner(scheduler: str | None, workers: int, connect_timeout: float = 10
         else:
             client = _connect(Client, scheduler, connect_timeout)
         try:
-            futures = [client.submit(analyse_chunk, spec, ch, pure=False) for ch in chunks]
+            # the workers run this process's table (not the file as they would read it)
+            futures = submit_chunks(client, analyse_chunk, spec, chunks)
             for fut in futures:  # in order: the result does not depend on the cluster
                 yield fut.result()
         finally:

@@ -9,7 +9,10 @@ so the CSV is appended and ``--resume`` works exactly as locally.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import dataclasses
+import hashlib
+import uuid
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from baliza.verify.sweep.grid import Executor, SweepSpec, run_chunk
@@ -66,7 +69,7 @@ def dask_executor(scheduler: str | None = None, *, workers: int = 2,
         else:
             client = _connect(Client, scheduler, connect_timeout)
         try:
-            futures = [client.submit(run_chunk, spec, ch, pure=False) for ch in chunks]
+            futures = submit_chunks(client, run_chunk, spec, chunks)
             for fut in as_completed(futures):
                 yield fut.result()
         finally:
@@ -86,3 +89,40 @@ def _connect(client_type: Any, scheduler: str, timeout: float) -> Any:
         raise SchedulerUnreachable(
             f"cannot reach the Dask scheduler {scheduler!r} within {timeout:g} s "
             f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
+
+
+def submit_chunks(client: Any, fn: Callable[[Any, Any], Any], spec: Any,
+                  chunks: list[Any]) -> list[Any]:
+    """One task ``fn(spec, chunk)`` per chunk, with this process's rule table (see
+    :func:`on_worker`); the tasks are named after ``fn``."""
+    source = table_source(spec.rules)
+    return [client.submit(on_worker, fn, spec, source, ch,
+                          key=f"{fn.__name__}-{uuid.uuid4().hex}") for ch in chunks]
+
+
+def table_source(rules: str) -> tuple[str, str]:
+    """The text and file name of the rule table ``rules`` as this process reads it now
+    (what the workers are sent: see :func:`on_worker`)."""
+    from baliza.rules.loader import read_source
+
+    return read_source(rules)
+
+
+def on_worker(fn: Callable[[Any, Any], Any], spec: Any, source: tuple[str, str],
+              part: Any) -> Any:
+    """``fn(spec, part)`` on a Dask worker with the rule table of the client.
+
+    ``source`` is the table's text and file name as the client read them. The worker
+    would otherwise load ``spec.rules`` itself: a relative path is then resolved in the
+    worker's working directory (not the client's), and a long-lived worker reuses the
+    table it cached for an earlier sweep of the same path, even after the file changed.
+    Here the table is cached under its name and a hash of its text.
+    """
+    from baliza.rules import load_text
+    from baliza.verify.sweep import grid
+
+    text, name = source
+    key = f"{name}#sha256={hashlib.sha256(text.encode('utf-8')).hexdigest()}"
+    if key not in grid._TABLES:
+        grid._TABLES[key] = load_text(text, name)
+    return fn(dataclasses.replace(spec, rules=key), part)
