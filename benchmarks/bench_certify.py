@@ -10,16 +10,22 @@
    phase) inside decided cells, each checked against its cell's verdict; every
    disagreement is printed and makes the script exit 1.
 
+``--d A:B`` / ``--p A:B`` restrict both to a part of the domain (the sweep keeps the
+density of the 66 x 100 grid there). Times are wall and CPU (this process and its
+workers): on a shared machine the CPU ratio is the one to read.
+
 Run::
 
     .venv/bin/python benchmarks/bench_certify.py [--table paper] [--workers 2]
-        [--cell 10] [--min-cell 2.5] [--sample 200] [--skip-sweep] [--json-out FILE]
+        [--cell 2.5] [--min-cell 1.25] [--d A:B] [--p A:B] [--sample 200] [--skip-sweep]
+        [--json-out FILE]
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import resource
 import sys
 import time
 
@@ -71,12 +77,28 @@ def sample(result: CertifyResult, table_name: str, n: int, seed: int) -> tuple[i
     return n, bad
 
 
+def cpu() -> float:
+    """[s] CPU time of this process and its finished workers."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def span(text: str | None, lo: float, hi: float) -> tuple[float, float]:
+    if text is None:
+        return lo, hi
+    a, b = (float(x) for x in text.split(":"))
+    return a, b
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--table", default="paper")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--cell", type=float, default=10.0)
-    ap.add_argument("--min-cell", type=float, default=2.5)
+    ap.add_argument("--cell", type=float, default=2.5)
+    ap.add_argument("--min-cell", type=float, default=1.25)
+    ap.add_argument("--d", metavar="A:B", help="part of the domain along d [mm]")
+    ap.add_argument("--p", metavar="A:B", help="part of the domain along p [mm]")
     ap.add_argument("--sample", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip-sweep", action="store_true")
@@ -85,24 +107,29 @@ def main() -> int:
     print(calibration_line(calibration()))
     table = load(args.table)
     (d_lo, d_hi, n_d), (p_lo, p_hi, n_p) = default_ranges(table)
-    sweep_s = math.nan
+    (d0, d1), (p0, p1) = span(args.d, d_lo, d_hi), span(args.p, p_lo, p_hi)
+    n_d = max(2, round(n_d * (d1 - d0) / (d_hi - d_lo)))
+    n_p = max(2, round(n_p * (p1 - p0) / (p_hi - p_lo)))
+    sweep_s = sweep_c = math.nan
     if not args.skip_sweep:
-        spec = SweepSpec(args.table, linspace(d_lo, d_hi, n_d), linspace(p_lo, p_hi, n_p))
-        t0 = time.perf_counter()
+        spec = SweepSpec(args.table, linspace(d0, d1, n_d), linspace(p0, p1, n_p))
+        t0, c0 = time.perf_counter(), cpu()
         sweep(spec, workers=args.workers)
-        sweep_s = time.perf_counter() - t0
-        print(f"sweep {args.table}: {n_d} x {n_p} cells, noise-free, {args.workers} workers: "
-              f"{sweep_s:.1f} s")
-    cspec = CertifySpec(args.table, (d_lo, d_hi), (p_lo, p_hi), cell=args.cell,
+        sweep_s, sweep_c = time.perf_counter() - t0, cpu() - c0
+        print(f"sweep {args.table}: d {d0:g}..{d1:g} x p {p0:g}..{p1:g} mm, {n_d} x {n_p} "
+              f"cells, noise-free, {args.workers} workers: {sweep_s:.1f} s wall, "
+              f"{sweep_c:.1f} s CPU")
+    cspec = CertifySpec(args.table, (d0, d1), (p0, p1), cell=args.cell,
                         min_cell=args.min_cell)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), cpu()
     result = certify(cspec, table, workers=args.workers)
-    cert_s = time.perf_counter() - t0
+    cert_s, cert_c = time.perf_counter() - t0, cpu() - c0
     counts = result.counts()
     print(f"certify {args.table}: cell {args.cell:g} mm, min {args.min_cell:g} mm, "
-          f"{result.analysed} cells analysed, {args.workers} workers: {cert_s:.1f} s"
-          + (f" = {cert_s / sweep_s:.1f}x the sweep (target <= 20x)" if sweep_s == sweep_s
-             else ""))
+          f"{result.analysed} cells analysed, {args.workers} workers: {cert_s:.1f} s wall, "
+          f"{cert_c:.1f} s CPU"
+          + (f" = {cert_s / sweep_s:.1f}x the sweep's wall time, {cert_c / sweep_c:.1f}x its "
+             "CPU time (target <= 20x)" if sweep_s == sweep_s else ""))
     print("  " + ", ".join(f"{k} {v}" for k, v in counts.items() if v)
           + f"; decided {100 * result.decided_fraction():.2f} % of the area")
     if args.json_out:

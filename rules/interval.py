@@ -22,6 +22,7 @@ scalar backend would raise :class:`~rules.evaluate.EvalError` the mask is set.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -103,6 +104,12 @@ class Interval:
         return Interval(-self.hi, -self.lo)
 
     def __mul__(self, o: Interval) -> Interval:
+        if o.lo is o.hi and np.ndim(o.lo) == 0 and math.isfinite(float(o.lo)) \
+                and float(o.lo) != 0.0:
+            # a nonzero finite constant: two products, in the order of its sign
+            c = float(o.lo)
+            a, b = self.lo * c, self.hi * c
+            return Interval(_down(a), _up(b)) if c > 0 else Interval(_down(b), _up(a))
         with np.errstate(invalid="ignore"):
             p1, p2 = self.lo * o.lo, self.lo * o.hi
             p3, p4 = self.hi * o.lo, self.hi * o.hi

@@ -12,6 +12,8 @@
     The same for one geometry (Eq. 1 / Eq. 5) query.
 ``SEARCH_BUDGET``
     Simulations of ``baliza verify``'s closed-loop search.
+``CERTIFY_CELLS``
+    Cells of 2.5 mm of ``baliza verify``'s coarse closed-loop certificate.
 ``DEFAULT_BACKSTOP``
     Wall-clock backstop of one query [s]: only there so that a query that burns
     time without counting resources cannot hang a run. An answer cut by it is
@@ -27,3 +29,6 @@ DEFAULT_BACKSTOP = 60.0
 #: Simulations of the closed-loop search of ``baliza verify`` (its search phase;
 #: shrinking a counterexample may spend as many again).
 SEARCH_BUDGET = 25
+
+#: Cells of the coarse certificate of ``baliza verify`` (``--certify-cells``).
+CERTIFY_CELLS = 4

@@ -18,7 +18,7 @@ import z3
 
 from baliza.rules.model import Table
 from baliza.verify.blame import fired_steps
-from baliza.verify.budget import SEARCH_BUDGET
+from baliza.verify.budget import CERTIFY_CELLS, SEARCH_BUDGET
 from baliza.verify.progress import note
 from baliza.verify.results import Location, Related, Report, Result, Verdict
 from baliza.verify.solver.analysis import Analysis
@@ -161,6 +161,70 @@ def closed_loop_results(table: Table, rules: str | None = None, *,
         details=details, related=related)]
 
 
+def certificate_results(table: Table, rules: str | None = None, *,
+                        cells: int = CERTIFY_CELLS) -> list[Result]:
+    """The coarse certificate of ``baliza verify``: ``cells`` cells of 2.5 mm spread over
+    the section-5 domain (:func:`verify.certify.cells.spread_boxes`), each certified
+    for every run in it (every d, p of the cell, start 239..241 mm, every scan phase,
+    noise-free) by :func:`verify.certify.cells.certify`; the budget counts cells,
+    never seconds.
+
+    * a ``violated`` cell: one error ``closed-loop.certify`` with the reference run
+      that collides, errs or breaks an invariant, and its ``baliza sim`` command;
+    * otherwise one ``info`` result: ``proved`` when every cell is decided (the
+      message says for which cells and verdicts: a proof for those cells only, the
+      whole domain is ``baliza certify``), ``unknown`` with the reasons if not;
+    * ``cells`` 0 disables it; a table the certificate cannot run (inputs it does not
+      know) gives an ``info`` unknown saying why.
+    """
+    if cells <= 0:
+        return []
+    from baliza.verify.certify.cells import CertifySpec, certify, spread_boxes
+
+    t0 = time.perf_counter()
+    name = rules if rules is not None else table.file
+    c = table.constants
+    loc = Location.of(table.loc)
+    try:
+        spec = CertifySpec(name, (0.15 * c["W"], 0.40 * c["W"]),
+                           (float(c.get("p_min", c["L"])), 2 * c["L"]), cell=2.5,
+                           min_cell=2.5, witness_runs=6, chunk=max(1, cells))
+        res = certify(spec, table, boxes=spread_boxes(spec, cells), workers=1)
+    except (KeyError, ValueError) as exc:
+        return [Result("closed-loop.certify", "closed-loop.certify", Verdict.UNKNOWN, loc,
+                       f"coarse certificate not run: {exc}", severity="info",
+                       seconds=time.perf_counter() - t0)]
+    data = res.to_json()
+    details = {"cells": [{k: v for k, v in cell.items() if k != "worst"}
+                         for cell in data["cells"]],
+               "counts": data["counts"], "whole_domain": f"baliza certify {name}"}
+    secs = time.perf_counter() - t0
+
+    def where(cell: Any) -> str:
+        d0, d1, p0, p1 = cell.box
+        return f"d {d0:g}..{d1:g}, p {p0:g}..{p1:g} mm"
+
+    bad = [x for x in res.cells if x.verdict == "violated"]
+    if bad:
+        w = bad[0].witness or {}
+        return [Result("closed-loop.certify", "closed-loop.certify", Verdict.VIOLATED, loc,
+                       f"coarse certificate: {len(bad)} of {len(res.cells)} cells violated; "
+                       f"{where(bad[0])}: {bad[0].reason} (replay: {w.get('replay')})",
+                       witness=w, severity="error", seconds=secs, details=details)]
+    counts = ", ".join(f"{v} {n}" for v, n in data["counts"].items() if n)
+    undecided = [x for x in res.cells if x.verdict == "unknown"]
+    if undecided:
+        return [Result("closed-loop.certify", "closed-loop.certify", Verdict.UNKNOWN, loc,
+                       f"coarse certificate of {len(res.cells)} cells of 2.5 mm ({counts}); "
+                       f"{where(undecided[0])}: {undecided[0].reason}", severity="info",
+                       seconds=secs, details=details)]
+    return [Result("closed-loop.certify", "closed-loop.certify", Verdict.PROVED, loc,
+                   f"coarse certificate: every run of {len(res.cells)} cells of 2.5 mm spread "
+                   f"over the domain is decided ({counts}); a proof for these cells only "
+                   f"(the whole domain: baliza certify {name})", severity="info",
+                   seconds=secs, details=details)]
+
+
 def check_results(table: Table, options: Options | None = None,
                   timing: dict[str, float] | None = None) -> list[Result]:
     """The results of ``baliza check``: structure, then the z3 analysis (reachability,
@@ -224,7 +288,7 @@ def check_analysis(table: Table, options: Options | None = None,
 def run_checks(table: Table, options: Options | None = None, *, geometry: bool = False,
                closed_loop: bool = False, rules: str | None = None,
                search_budget: int = SEARCH_BUDGET, search_seed: int = 0,
-               strict: bool = False,
+               certify_cells: int = 0, strict: bool = False,
                on_eval: Callable[[Any], None] | None = None,
                controller: Callable[[Table], Any] | None = None) -> Report:
     """Every check of ``table`` (:func:`check_results`); ``geometry``/``closed_loop``
@@ -244,5 +308,9 @@ def run_checks(table: Table, options: Options | None = None, *, geometry: bool =
         results += closed_loop_results(table, rules, budget=search_budget, seed=search_seed,
                                        on_eval=on_eval, controller=controller)
         timing["closed-loop"] = time.perf_counter() - t1
+    if certify_cells > 0:
+        t1 = time.perf_counter()
+        results += certificate_results(table, rules, cells=certify_cells)
+        timing["certify"] = time.perf_counter() - t1
     return Report(table.id, table.file, results, time.perf_counter() - t0, strict=strict,
                   groups=tuple(timing.items()))

@@ -75,6 +75,7 @@ def checked_options(args: argparse.Namespace,
     opt.integer("rlimit", args.rlimit, lo=0, hi=2**32 - 1)
     opt.integer("induction", args.induction, lo=1, hi=50)
     opt.integer("search_budget", args.search_budget, lo=0, hi=100_000)
+    opt.integer("certify_cells", getattr(args, "certify_cells", 0), lo=0, hi=1000)
     opt.integer(seed_flag, args.search_seed, lo=0, hi=2**63 - 1)
     opt.output_file("output", args.output)
     table = load(args.rules)
@@ -98,7 +99,9 @@ def run_checks_command(args: argparse.Namespace) -> int:
         report = run_checks(table, opts, geometry=args.geometry,
                             closed_loop=args.geometry and args.search_budget > 0,
                             rules=args.rules, search_budget=args.search_budget,
-                            search_seed=args.search_seed, strict=args.strict)
+                            search_seed=args.search_seed, strict=args.strict,
+                            certify_cells=getattr(args, "certify_cells", 0)
+                            if args.geometry else 0)
     kw: dict[str, Any] = {}
     if args.format == "text":
         enc = getattr(sys.stdout, "encoding", None) or "ascii"

@@ -178,6 +178,7 @@ def _dask(scheduler: str | None, workers: int) -> Any:
 def cmd_certify(args: argparse.Namespace) -> int:
     from baliza.rules import load
     from baliza.verify.certify.cells import CertifySpec, certify, local_runner
+    from baliza.verify.progress import Progress, showing
 
     d, p, start = _check(args)
     phases = _phases(args.scan_phase)
@@ -199,9 +200,12 @@ def cmd_certify(args: argparse.Namespace) -> int:
     spec = CertifySpec(args.rules, d, p, cell=args.cell, min_cell=args.min_cell, start=start,
                        budget=args.budget, witness_runs=args.witness_runs, phases=phases,
                        lateral=lateral, heading=(math.radians(heading_deg[0]),
-                                                 math.radians(heading_deg[1])), **errors)
+                                                 math.radians(heading_deg[1])),
+                       laser_abs=errors["laser_abs"], laser_rel=errors["laser_rel"],
+                       compass=errors["compass"], odometer_rel=errors["odometer_rel"])
     runner = _dask(args.scheduler, workers) if args.backend == "dask" else local_runner(workers)
-    result = certify(spec, table, runner=runner, workers=workers)
+    with showing(Progress(sys.stderr)):
+        result = certify(spec, table, runner=runner, workers=workers)
     if args.plot:
         from baliza.verify.certify.plot import plot_certificate
 

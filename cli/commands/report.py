@@ -4,10 +4,11 @@ Runs what ``baliza verify`` runs (the same options, verdict and exit code) and
 writes the verdict, the traceability matrix (paper step -> states and
 transitions -> results), the table with badges on its lines, every result with
 its witness, figures and replay command, the state diagram, the (d, p) map of a
-coarse sweep with the verifier's boundary, the coverage of the simulations and
-the commands that reproduce everything (:mod:`baliza.verify.review`).
+coarse sweep with the verifier's boundary, the certified map of ``--certify
+CERT.json`` (written by ``baliza certify --json``), the coverage of the simulations
+and the commands that reproduce everything (:mod:`baliza.verify.review`).
 Exit codes: those of ``baliza verify`` -- 0 all proved, 1 a violated error,
-2 invalid input (also ``--certify``: there is no ``baliza certify`` yet),
+2 invalid input (also a ``--certify`` file that is not a certificate of the table),
 3 inconclusive, 4 internal error.
 """
 
@@ -18,7 +19,7 @@ import sys
 from typing import Any
 
 from baliza.commands._judging import add_assumption_options, add_query_options
-from baliza.verify.budget import SEARCH_BUDGET  # no z3 import: start-up stays light
+from baliza.verify.budget import CERTIFY_CELLS, SEARCH_BUDGET  # no z3 import: light start-up
 
 #: default cells of the coarse sweep, along d and along p
 SWEEP_CELLS = "8:16"
@@ -40,9 +41,12 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--sweep-cells", default=SWEEP_CELLS, metavar="ND:NP",
                    help="cells of the coarse (d, p) sweep along d and p, over the ranges of "
                    f"'baliza sweep' (default {SWEEP_CELLS}; 0 = no sweep)")
-    p.add_argument("--certify", action="store_true",
-                   help="include the certificate of 'baliza certify': refused (exit 2), this "
-                   "version has no 'baliza certify'")
+    p.add_argument("--certify-cells", type=int, default=CERTIFY_CELLS, metavar="N",
+                   help="cells of the coarse closed-loop certificate, as for 'baliza verify' "
+                   f"(default {CERTIFY_CELLS}; 0 = none)")
+    p.add_argument("--certify", metavar="CERT.json",
+                   help="include a certificate written by 'baliza certify RULES --json' (of "
+                   "the same table) as a map")
     p.set_defaults(func=cmd_report)
 
 
@@ -62,23 +66,47 @@ def _sweep_cells(text: str) -> tuple[int, int] | None:
     return nd, np_
 
 
+def _certificate(path: str, table: Any) -> Any:
+    """The certificate in ``path`` (``baliza certify --json``), checked to be of ``table``."""
+    import json
+
+    from baliza.main import UsageError
+    from baliza.verify.certify.cells import CertifyResult
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except OSError as exc:
+        raise UsageError(f"--certify: cannot read {path}: {exc.strerror or exc}") from None
+    except ValueError as exc:
+        raise UsageError(f"--certify: {path} is not JSON: {exc}") from None
+    try:
+        cert = CertifyResult.from_json(data)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise UsageError(f"--certify: {path} is not the JSON of 'baliza certify --json' "
+                         f"({type(exc).__name__}: {exc})") from None
+    if cert.table_id != table.id:
+        raise UsageError(f"--certify: {path} certifies table '{cert.table_id}', not "
+                         f"'{table.id}'")
+    return cert
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from baliza.commands._judging import checked_options
     from baliza.main import UsageError
 
-    if args.certify:
-        raise UsageError("--certify: this version of baliza has no 'baliza certify', so "
-                         "there is no certificate to include; run without --certify")
     if not str(args.output).lower().endswith((".html", ".htm")):
         raise UsageError(f"--output: {args.output} must end in .html")
     cells = _sweep_cells(args.sweep_cells)
     table, opts = checked_options(args, seed_flag="seed")
+    certificate = _certificate(args.certify, table) if args.certify else None
     from baliza.verify.review import build_review, write_html
 
     command = ["baliza", *getattr(args, "argv", sys.argv[1:])]
     review = build_review(table, args.rules, opts, search_budget=args.search_budget,
                           search_seed=args.search_seed, strict=args.strict, sweep_cells=cells,
-                          argv=command, output=args.output)
+                          argv=command, output=args.output, certify_cells=args.certify_cells,
+                          certificate=certificate)
     try:
         write_html(review, args.output)
     except OSError as exc:

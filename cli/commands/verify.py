@@ -3,7 +3,9 @@
 Adds to ``baliza check`` the geometry obligations of Eq. 1 / Eq. 5
 (:mod:`baliza.verify.geometry`) and a short, deterministic closed-loop
 counterexample search (``--search-budget`` simulations; a counterexample is a
-violated error, no counterexample an info result: a search is not a proof).
+violated error, no counterexample an info result: a search is not a proof), and a
+coarse certificate of ``--certify-cells`` cells (``baliza certify`` on a few cells: a
+violated cell is an error, the proof for those cells an info result).
 Exit codes: 0 all proved, 1 a violated error, 2 invalid input, 3 inconclusive.
 """
 
@@ -13,7 +15,7 @@ import argparse
 from typing import Any
 
 from baliza.commands._judging import add_solver_options, run_checks_command
-from baliza.verify.budget import SEARCH_BUDGET  # no z3 import: start-up stays light
+from baliza.verify.budget import CERTIFY_CELLS, SEARCH_BUDGET  # no z3 import: light start-up
 
 
 def add_parser(sub: Any) -> None:
@@ -29,6 +31,11 @@ def add_parser(sub: Any) -> None:
                    "never as proved")
     p.add_argument("--search-seed", type=int, default=0, metavar="SEED",
                    help="seed of that search (default 0)")
+    p.add_argument("--certify-cells", type=int, default=CERTIFY_CELLS, metavar="N",
+                   help="cells of 2.5 mm, spread over the (d, p) domain, that a coarse "
+                   "closed-loop certificate proves for every run (every d, p of the cell, "
+                   "start and scan phase; see 'baliza certify'); a violated cell fails the "
+                   f"run (default {CERTIFY_CELLS}; 0 = none)")
     p.set_defaults(func=cmd_verify, geometry=True)
 
 

@@ -226,6 +226,10 @@ def test_cli_certify_json_sarif_plot(tmp_path: Path, capsys: pytest.CaptureFixtu
 
 @pytest.mark.parametrize("argv", [["--d", "5"], ["--d", "9:3"], ["--cell", "-1"],
                                   ["--scan-phase", "0:0.5"], ["--min-cell", "20"],
-                                  ["--scheduler", "x:1"]])
+                                  ["--scheduler", "x:1"], ["--laser-error", "x"],
+                                  ["--laser-error", "10,1.5"], ["--laser-error", "-1"],
+                                  ["--compass-error", "-0.5"], ["--odometer-error", "nan"],
+                                  ["--start-heading=-50:0"], ["--start-lateral=3:1"],
+                                  ["--start-lateral", "a:b"]])
 def test_cli_certify_bad_options_exit_2(argv: list[str]) -> None:
     assert main(["certify", "paper", *argv]) == 2

@@ -32,6 +32,7 @@ import numpy as np
 from baliza.rules.interval import Interval
 from baliza.rules.model import Table
 from baliza.verify.certify.reach import CellFacts, ReachConfig, reach
+from baliza.verify.progress import note
 
 VERDICTS: tuple[str, ...] = ("parks", "parks-short", "refuses", "safe", "violated", "unknown")
 
@@ -189,6 +190,36 @@ class CertifyResult:
             return 3
         return 0
 
+    @staticmethod
+    def from_json(data: dict[str, Any]) -> CertifyResult:
+        """The result of :meth:`to_json` (what ``baliza certify --json`` prints).
+
+        Raises ``KeyError``/``TypeError``/``ValueError`` on a malformed document."""
+        dt = float(data["dt_s"])
+        phases = tuple(0 if ph == 0 else round(float(ph) / dt + 0.5)
+                       for ph in data["scan_phases_s"])
+        err = data.get("laser_error", {})
+        spec = CertifySpec(
+            str(data["rules"]), tuple(data["domain"]["d_mm"]), tuple(data["domain"]["p_mm"]),
+            cell=float(data["cell_mm"]), min_cell=float(data["min_cell_mm"]),
+            start=tuple(data["start_offset_mm"]), phases=phases, dt=dt,
+            t_max=float(data["t_max_s"]),
+            lateral=tuple(data.get("start_lateral_mm", (0.0, 0.0))),
+            heading=tuple(data.get("start_heading_rad", (0.0, 0.0))),
+            laser_abs=float(err.get("abs_mm", 0.0)), laser_rel=float(err.get("rel", 0.0)),
+            compass=float(data.get("compass_error_rad", 0.0)),
+            odometer_rel=float(data.get("odometer_scale_error", 0.0)))
+        cells = []
+        for c in data["cells"]:
+            if c["verdict"] not in VERDICTS:
+                raise ValueError(f"unknown verdict {c['verdict']!r}")
+            (d0, d1), (p0, p1) = c["d_mm"], c["p_mm"]
+            cells.append(CellVerdict((float(d0), float(d1), float(p0), float(p1)),
+                                     str(c["verdict"]), str(c["reason"]), c.get("worst") or {},
+                                     c.get("witness")))
+        return CertifyResult(spec, str(data["table"]), cells, float(data["seconds"]),
+                             int(data["cells_analysed"]), list(data.get("notes", [])))
+
     def to_json(self) -> dict[str, Any]:
         s = self.spec
         return {
@@ -299,6 +330,28 @@ def grid(spec: CertifySpec) -> list[Box]:
     de, pe = edges(*spec.d), edges(*spec.p)
     return [(de[i], de[i + 1], pe[j], pe[j + 1])
             for i in range(len(de) - 1) for j in range(len(pe) - 1)]
+
+
+def spread_boxes(spec: CertifySpec, k: int) -> list[Box]:
+    """``k`` cells of side ``spec.min_cell`` spread over the domain (the coarse certificate
+    of ``baliza verify``): the centres of a ``rows x cols`` grid of the domain, rows
+    along d, ``rows = round(sqrt(k * d_span / p_span))`` at least 1, the last row
+    shortened so that there are exactly ``k`` cells; every cell snapped inside."""
+    if k <= 0:
+        return []
+    (d0, d1), (p0, p1), side = spec.d, spec.p, spec.min_cell
+    rows = max(1, min(k, round(math.sqrt(k * (d1 - d0) / max(p1 - p0, 1e-9)))))
+    out: list[Box] = []
+    per = math.ceil(k / rows)
+    for i in range(rows):
+        n = min(per, k - len(out))
+        for j in range(n):
+            dc = d0 + (i + 0.5) * (d1 - d0) / rows
+            pc = p0 + (j + 0.5) * (p1 - p0) / n
+            a = min(max(dc - side / 2, d0), max(d0, d1 - side))
+            b = min(max(pc - side / 2, p0), max(p0, p1 - side))
+            out.append((a, min(a + side, d1), b, min(b + side, p1)))
+    return out
 
 
 # ------------------------------------------------------------------ counterexamples
@@ -448,8 +501,9 @@ def _chunks(boxes: list[Box], size: int, workers: int) -> list[list[Box]]:
 
 
 def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
-            workers: int = 1) -> CertifyResult:
-    """Certify ``table`` over ``spec``'s domain: every cell gets a verdict.
+            workers: int = 1, boxes: list[Box] | None = None) -> CertifyResult:
+    """Certify ``table`` over ``spec``'s domain: every cell gets a verdict (``boxes``:
+    these cells instead of the grid of the whole domain).
 
     Returns
     -------
@@ -457,7 +511,7 @@ def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
     """
     t0 = time.perf_counter()
     run = runner if runner is not None else local_runner(workers)
-    todo = grid(spec)
+    todo = grid(spec) if boxes is None else list(boxes)
     done: list[CellVerdict] = []
     to_try: list[tuple[Box, str]] = []
     analysed = 0
@@ -471,8 +525,10 @@ def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
             break
         batch, rest = todo[:room], todo[room:]
         rows: list[dict[str, Any]] = []
+        note("certify (cells)", 0, len(batch))
         for part in run(spec, _chunks(batch, spec.chunk, workers)):
             rows.extend(part)
+            note("certify (cells)", len(rows), len(batch))
         analysed += len(batch)
         todo = list(rest)
         for box, row in zip(batch, rows, strict=True):
@@ -486,6 +542,7 @@ def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
                 worst = worst_case(row, table) if verdict in ("parks", "parks-short") else {}
                 done.append(CellVerdict(box, verdict, reason, worst))
     for i, (box, reason) in enumerate(to_try):
+        note("certify (reference runs)", i, len(to_try))
         w = find_witness(spec, table, box, seed=i)
         if w is not None:
             done.append(CellVerdict(box, "violated", f"{w['outcome']} in a reference run "

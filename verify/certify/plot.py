@@ -62,9 +62,11 @@ def plot_certificate(result: CertifyResult, path: str | os.PathLike[str], table:
     ax.set_ylim(s.d[0], s.d[1])
     ax.set_xlabel("p, gap length [mm]")
     ax.set_ylabel("d, lateral distance [mm]")
+    from baliza.verify.certify.report import uncertainty_text
+
     ax.set_title(f"{table.id}: certified verdicts, every start {s.start[0]:g}..{s.start[1]:g} mm"
-                 f" and scan phase, noise-free ({100 * result.decided_fraction():.1f} % decided)",
-                 fontsize=9)
+                 f" and scan phase, {uncertainty_text(s)} "
+                 f"({100 * result.decided_fraction():.1f} % decided)", fontsize=9)
     ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -6,7 +6,7 @@ import math
 from typing import Any
 
 from baliza.rules.model import Table
-from baliza.verify.certify.cells import VERDICTS, CertifyResult
+from baliza.verify.certify.cells import VERDICTS, CertifyResult, CertifySpec
 
 
 def edges(result: CertifyResult) -> dict[str, Any]:
@@ -37,6 +37,26 @@ def edges(result: CertifyResult) -> dict[str, Any]:
     return {"strips": rows}
 
 
+def uncertainty_text(s: CertifySpec) -> str:
+    """The start ranges and error bounds besides d and p, in words."""
+    parts = []
+    if s.lateral != (0.0, 0.0):
+        parts.append(f"lateral {s.lateral[0]:g}..{s.lateral[1]:g} mm")
+    if s.heading != (0.0, 0.0):
+        parts.append(f"heading {math.degrees(s.heading[0]):g}..{math.degrees(s.heading[1]):g}"
+                     " deg")
+    if not s.noisy:
+        parts.append("noise-free")
+    else:
+        if s.laser_abs or s.laser_rel:
+            parts.append(f"laser error <= max({s.laser_abs:g} mm, {100 * s.laser_rel:g} %)")
+        if s.compass:
+            parts.append(f"compass error <= {math.degrees(s.compass):g} deg")
+        if s.odometer_rel:
+            parts.append(f"odometer scale error <= {100 * s.odometer_rel:g} %")
+    return ", ".join(parts)
+
+
 def summary(result: CertifyResult, table: Table) -> str:
     """A few lines: counts and areas per verdict, the decided share, the undecided cells."""
     counts, areas = result.counts(), result.areas()
@@ -44,7 +64,8 @@ def summary(result: CertifyResult, table: Table) -> str:
     s = result.spec
     lines = [f"certify {result.table_id}: d {s.d[0]:g}..{s.d[1]:g} mm, p {s.p[0]:g}..{s.p[1]:g}"
              f" mm, start {s.start[0]:g}..{s.start[1]:g} mm, {len(s.phases)} scan phases, "
-             f"noise-free; {result.analysed} cells analysed in {result.seconds:.1f} s"]
+             f"{uncertainty_text(s)}; {result.analysed} cells analysed in "
+             f"{result.seconds:.1f} s"]
     lines.append("  " + ", ".join(f"{v} {counts[v]} ({100 * areas[v] / total:.1f} %)"
                                   for v in VERDICTS if counts[v]))
     lines.append(f"  decided: {100 * result.decided_fraction():.2f} % of the area")

@@ -31,7 +31,7 @@ from typing import Any
 
 from baliza.fsm.engine import TableController
 from baliza.rules.model import Table
-from baliza.verify.budget import SEARCH_BUDGET
+from baliza.verify.budget import CERTIFY_CELLS, SEARCH_BUDGET
 from baliza.verify.results import Report, Verdict
 from baliza.verify.review.coverage import Coverage, GuardProbe
 from baliza.verify.review.trace import StepRow, matrix
@@ -120,6 +120,10 @@ class Review:
     replays : dict of str to str
         Per result id, the command that reproduces it.
     seconds : float
+    certificate : CertifyResult or None
+        The certificate of ``baliza certify`` the report includes (``--certify``).
+    certificate_map : Figure or None
+        Its map.
     """
 
     table: Table
@@ -139,6 +143,8 @@ class Review:
     commands: dict[str, str] = field(default_factory=dict)
     replays: dict[str, str] = field(default_factory=dict)
     seconds: float = 0.0
+    certificate: Any = None
+    certificate_map: Figure | None = None
 
     @property
     def exit_code(self) -> int:
@@ -201,6 +207,8 @@ def _verify_command(rules: str, settings: dict[str, Any]) -> list[str]:
         parts += ["--search-budget", str(settings["search_budget"])]
     if settings["search_seed"]:
         parts += ["--search-seed", str(settings["search_seed"])]
+    if settings.get("certify_cells", CERTIFY_CELLS) != CERTIFY_CELLS:
+        parts += ["--certify-cells", str(settings["certify_cells"])]
     for flag in ("max_step", "no_missing", "strict"):
         if settings.get(flag):
             parts.append("--" + flag.replace("_", "-"))
@@ -216,7 +224,8 @@ def _range(r: tuple[float, float, int]) -> str:
 def build_review(table: Table, rules: str, options: Options, *,
                  search_budget: int = SEARCH_BUDGET, search_seed: int = 0,
                  strict: bool = False, sweep_cells: tuple[int, int] | None = SWEEP_CELLS,
-                 argv: Sequence[str] = (), output: str = "review.html") -> Review:
+                 argv: Sequence[str] = (), output: str = "review.html",
+                 certify_cells: int = CERTIFY_CELLS, certificate: Any = None) -> Review:
     """Run the checks of ``baliza verify`` on ``table`` and gather the evidence.
 
     Parameters
@@ -233,6 +242,10 @@ def build_review(table: Table, rules: str, options: Options, *,
         Warnings decide the verdict too (``--strict``).
     sweep_cells : (int, int) or None
         Cells of the coarse sweep along d and p (``None``: no sweep).
+    certify_cells : int
+        Cells of ``baliza verify``'s coarse certificate (0: none).
+    certificate : CertifyResult or None
+        A certificate of ``baliza certify`` (read from its ``--json``) to show as a map.
     argv : sequence of str
         The command line, for the header and the reproduction section.
     output : str
@@ -262,13 +275,14 @@ def build_review(table: Table, rules: str, options: Options, *,
 
     report = run_checks(table, options, geometry=True, closed_loop=search_budget > 0,
                         rules=rules, search_budget=search_budget, search_seed=search_seed,
-                        strict=strict, on_eval=seen, controller=engine)
+                        strict=strict, on_eval=seen, controller=engine,
+                        certify_cells=certify_cells)
     settings: dict[str, Any] = {
         "depth": options.depth, "induction": options.induction, "rlimit": options.rlimit,
         "timeout": options.timeout, "search_budget": search_budget,
         "search_seed": search_seed, "search_method": "hypothesis", "search_space": SEARCH_SPACE,
         "max_step": options.max_step, "no_missing": not options.missing,
-        "odometer": options.odometer, "strict": strict,
+        "odometer": options.odometer, "strict": strict, "certify_cells": certify_cells,
     }
     commands: dict[str, str] = {}
     replays: dict[str, str] = {}
@@ -280,6 +294,17 @@ def build_review(table: Table, rules: str, options: Options, *,
             sweep_map, sweep, cmd = _sweep(table, rules, probe, sweep_cells, Path(tmp))
             commands["the (d, p) map"] = cmd
             settings["sweep"] = {"d": sweep.d, "p": sweep.p, "noise": False, "seeds": 1}
+        cert_map = None
+        if certificate is not None:
+            from baliza.verify.certify.plot import plot_certificate
+
+            plot_certificate(certificate, Path(tmp) / "certificate.png", table)
+            cert_cmd = ["baliza", "certify", rules, "--json"]
+            cert_map = Figure("the certified (d, p) map",
+                              "cells of (d, p) coloured by the verdict proved for every run "
+                              "in them, with the verifier's p*(d)", "image/png",
+                              (Path(tmp) / "certificate.png").read_bytes(), shlex.join(cert_cmd))
+            commands["the certificate"] = shlex.join(cert_cmd)
     from baliza.fsm.diagram_svg import to_svg
 
     report_cmd = list(argv) if argv else ["baliza", "report", rules, "-o", output]
@@ -301,6 +326,7 @@ def build_review(table: Table, rules: str, options: Options, *,
         table=table, rules=rules, source=source, sha256=hashlib.sha256(raw).hexdigest(),
         report=report, settings=settings, argv=report_cmd, environment=environment(),
         figures=figures, sweep_map=sweep_map, sweep=sweep, coverage=probe.coverage,
+        certificate=certificate, certificate_map=cert_map,
         steps=matrix(table, lines, report.results), diagram=to_svg(table),
         commands=commands, replays=replays, seconds=time.perf_counter() - t0)
 

@@ -509,10 +509,45 @@ def _map(review: Review) -> str:
         parts.append(_img(review.sweep_map))
     else:
         parts.append("<p>No sweep was run (<code>--sweep-cells 0</code>).</p>")
-    parts.append('<h3 id="certificate">Certificate</h3><p>No certificate: this version of '
-                 "baliza has no <code>baliza certify</code>, and <code>baliza report "
-                 "--certify</code> is refused (exit 2).</p></section>")
+    parts.append(_certificate(review))
+    parts.append("</section>")
     return "".join(parts)
+
+
+def _certificate(review: Review) -> str:
+    """The certificate of ``baliza certify`` included with ``--certify``, or how to get one."""
+    from baliza.verify.certify.report import uncertainty_text
+
+    cert = review.certificate
+    head = '<h3 id="certificate">Certificate</h3>'
+    if cert is None or review.certificate_map is None:
+        return (head + "<p>No certificate included. <code>baliza certify "
+                f"{esc(review.rules)} --json &gt; cert.json</code> proves a verdict for every "
+                "run of every (d, p) cell; <code>baliza report ... --certify cert.json</code> "
+                "shows it here. The coarse certificate of <code>baliza verify</code> (a few "
+                "cells) is the result <code>closed-loop.certify</code> above.</p>")
+    s = cert.spec
+    counts, areas = cert.counts(), cert.areas()
+    total = sum(areas.values()) or 1.0
+    rows = "".join(f"<tr><td>{esc(v)}</td><td>{counts[v]}</td><td>{100 * areas[v] / total:.2f} %"
+                   "</td></tr>" for v in counts if counts[v])
+    undecided = [c for c in cert.cells if c.verdict in ("violated", "unknown")]
+    items = "".join(
+        f"<li>{esc(c.verdict)}: d {c.box[0]:g}..{c.box[1]:g}, p {c.box[2]:g}..{c.box[3]:g} mm: "
+        f"{esc(c.reason)}"
+        + (f" <code>{esc(c.witness['replay'])}</code>" if c.witness else "") + "</li>"
+        for c in undecided[:40])
+    more = f"<p>... and {len(undecided) - 40} more.</p>" if len(undecided) > 40 else ""
+    return (head + f"<p>What <code>baliza certify</code> proved for every run of each cell: d "
+            f"{s.d[0]:g}..{s.d[1]:g} mm, p {s.p[0]:g}..{s.p[1]:g} mm, cells of {s.cell:g} mm "
+            f"split down to {s.min_cell:g} mm, start {s.start[0]:g}..{s.start[1]:g} mm, "
+            f"{len(s.phases)} scan phases, {esc(uncertainty_text(s))}; {cert.analysed} cells "
+            f"analysed in {cert.seconds:.1f} s; {100 * cert.decided_fraction():.2f} % of the "
+            "area decided.</p>"
+            f'<table class="counts"><thead><tr><th>verdict</th><th>cells</th><th>area</th>'
+            f"</tr></thead><tbody>{rows}</tbody></table>"
+            + _img(review.certificate_map)
+            + (f"<p>Undecided and violated cells:</p><ul>{items}</ul>{more}" if items else ""))
 
 
 def _coverage(review: Review) -> str:

@@ -15,6 +15,7 @@ import pytest
 
 from baliza.main import main
 from baliza.rules import load
+from baliza.verify.certify.cells import CertifyResult, CertifySpec
 from baliza.verify.results import Verdict
 from baliza.verify.review import build_review, to_html
 from baliza.verify.review.html import slug
@@ -25,6 +26,7 @@ Built = tuple[Any, Path]
 #: as tests/verify/review/conftest.py (= tests/verify/conftest.TEST_RLIMIT)
 RLIMIT = 3_000_000
 SEARCH_BUDGET = 4
+CERTIFY_CELLS = 1
 
 PAPER_YAML = Path(load("paper").file)
 
@@ -66,7 +68,8 @@ def test_verdict_and_exit_code_are_those_of_verify(paper_built: Built, tmp_path:
     review, _ = paper_built
     out = tmp_path / "verify.json"
     rc = main(["verify", "paper", "--rlimit", str(RLIMIT), "--search-budget",
-               str(SEARCH_BUDGET), "--format", "json", "-o", str(out)])
+               str(SEARCH_BUDGET), "--certify-cells", str(CERTIFY_CELLS), "--format", "json",
+               "-o", str(out)])
     data = json.loads(out.read_text(encoding="utf-8"))
     assert rc == review.exit_code == data["exit_code"] == 1
     assert data["verdict"] == review.report.verdict.value == "violated"
@@ -198,6 +201,7 @@ def test_untrusted_table_text_is_escaped(tmp_path: Path, shared_checks: None) ->
     table = load(str(path))
     assert evil in table.source
     review = build_review(table, str(path), Options(rlimit=RLIMIT), search_budget=0,
+                          certify_cells=0,
                           sweep_cells=None, argv=["baliza", "report", str(path), "-o", evil])
     out = to_html(review)
     tags = _parse(out).tags
@@ -227,8 +231,18 @@ def test_ids_with_markup_never_reach_the_report(tmp_path: Path,
 def test_report_command_exit_codes(tmp_path: Path, shared_checks: None,
                                    capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "r.html"
-    assert main(["report", "paper", "-o", str(out), "--certify"]) == 2
-    assert "no 'baliza certify'" in capsys.readouterr().err
+    assert main(["report", "paper", "-o", str(out), "--certify", str(tmp_path / "no.json")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"table": "paper"}', encoding="utf-8")
+    assert main(["report", "paper", "-o", str(out), "--certify", str(bad)]) == 2
+    assert "not the JSON of 'baliza certify" in capsys.readouterr().err
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps(CertifyResult(CertifySpec("x", (1.0, 2.0), (3.0, 4.0)), "corrected",
+                                              [], 0.0, 0).to_json()), encoding="utf-8")
+    assert main(["report", "paper", "-o", str(out), "--certify", str(other)]) == 2
+    assert "certifies table 'corrected'" in capsys.readouterr().err
+    assert main(["report", "paper", "-o", str(out), "--certify-cells", "-1"]) == 2
     assert main(["report", "paper", "-o", str(tmp_path / "r.txt")]) == 2
     assert main(["report", "paper", "-o", str(out), "--sweep-cells", "x"]) == 2
     assert main(["report", "paper", "-o", str(out), "--seed", "-1"]) == 2
@@ -242,10 +256,23 @@ def test_report_command_writes_the_file(tmp_path: Path, shared_checks: None,
                                         capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "r.html"
     rc = main(["report", "paper", "-o", str(out), "--rlimit", str(RLIMIT),
-               "--search-budget", "0", "--sweep-cells", "0"])
+               "--search-budget", "0", "--sweep-cells", "0", "--certify-cells", "0"])
     # paper without the search: one error, liveness.stuck.ARC1, as for verify
     assert rc == 1
     html_text = out.read_text(encoding="utf-8")
     assert html_text.startswith("<!DOCTYPE html>")
     assert "liveness.stuck.ARC1" in html_text
     assert "verdict: VIOLATED (exit 1)" in capsys.readouterr().out
+
+
+def test_certificate_section(paper_built: Built) -> None:
+    """The certificate given with --certify is drawn as a map with its counts; the
+    coarse certificate of verify is one result."""
+    review, path = paper_built
+    text = path.read_text(encoding="utf-8")
+    section = text[text.index('id="certificate"'):]
+    assert "What <code>baliza certify</code> proved for every run of each cell" in section
+    assert "100.00 % of the area decided" in section
+    assert "<td>parks-short</td><td>1</td>" in section
+    assert section.index("<img") < section.index("</section>")
+    assert [r.id for r in review.report.results if r.id == "closed-loop.certify"]

@@ -1,0 +1,141 @@
+"""The certificate against the reference simulator: thousands of random runs inside the
+decided cells (random d, p, start position and scan phase) end as their cell's verdict
+says, and every counterexample replays. A seeded sample; ``benchmarks/bench_certify.py``
+runs the big one."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from baliza.rules import load
+from baliza.sim.batch_result import KIND_NAMES
+from baliza.verify.certify.cells import (
+    CellVerdict,
+    CertifyResult,
+    CertifySpec,
+    certify,
+    spread_boxes,
+    witness_errors,
+)
+from baliza.verify.closedloop.world import Scenario, simulate
+from baliza.verify.sweep.batch import simulate_batch
+
+METRICS = ("heading_error", "lateral_offset", "gap_front", "gap_rear", "centring_error")
+
+#: what a run of a cell with this verdict may end as
+ALLOWED = {"parks": {"parked"}, "parks-short": {"parked"}, "refuses": {"refused"},
+           "safe": {"parked", "refused", "timeout"}}
+
+
+def _phase(rng: np.random.Generator) -> float:
+    """A scan phase in (0, 0.1) s away from the multiples of the step (the certificate
+    leaves out phases within 1e-7 s of them), or 0 (a scan at the start)."""
+    if rng.random() < 0.15:
+        return 0.0
+    while True:
+        ph = float(rng.uniform(0.0, 0.1))
+        if abs(ph / 0.02 - round(ph / 0.02)) * 0.02 > 1e-6:
+            return ph
+
+
+def _agrees(cell: CellVerdict, kind: str, metrics: dict[str, float], passed: bool) -> str:
+    """Empty if a run ending so agrees with the cell's verdict, else why not."""
+    if kind not in ALLOWED[cell.verdict]:
+        return f"{kind} in a {cell.verdict} cell"
+    if cell.verdict == "parks" and not passed:
+        return "missed acceptance in a parks cell"
+    for crit in cell.worst.values():
+        for name, (lo, hi) in crit["metrics"].items():
+            if not lo <= metrics[name] <= hi:
+                return f"{name} = {metrics[name]!r} outside the certified [{lo!r}, {hi!r}]"
+    return ""
+
+
+#: two cells that refuse (R < R_min) and two that park, of the paper table at d = 60 mm
+BOXES = [(60.0, 62.5, 700.0, 702.5), (60.0, 62.5, 702.5, 705.0),
+         (60.0, 62.5, 900.0, 902.5), (62.5, 65.0, 900.0, 902.5)]
+
+
+def test_two_thousand_reference_runs_agree() -> None:
+    spec = CertifySpec("paper", (60.0, 65.0), (700.0, 905.0), cell=2.5, min_cell=2.5,
+                       witness_runs=2, chunk=len(BOXES))
+    cells = certify(spec, load("paper"), boxes=BOXES).cells
+    decided = [c for c in cells if c.verdict in ALLOWED]
+    kinds = {c.verdict for c in decided}
+    # both sides of the edge are proved, or the test would check little
+    assert "refuses" in kinds and kinds & {"parks", "parks-short"}, [c.reason for c in cells]
+    rng = np.random.default_rng(11)
+    scs, owner = [], []
+    for k in range(2000):
+        cell = decided[k % len(decided)]
+        d0, d1, p0, p1 = cell.box
+        scs.append(Scenario(float(rng.uniform(d0, d1)), float(rng.uniform(p0, p1)),
+                            world={"start_offset": float(rng.uniform(*spec.start))},
+                            scan_phase=_phase(rng)))
+        owner.append(cell)
+    run = simulate_batch(load("paper"), scs, track_clearance=False)
+    res = run.result
+    bad = []
+    for i, (sc, cell) in enumerate(zip(scs, owner, strict=True)):
+        kind = KIND_NAMES[int(res.kind[i])]
+        metrics = {n: float(getattr(res, n)[i]) for n in METRICS}
+        why = _agrees(cell, kind, metrics, bool(run.passed[i]))
+        if why:
+            bad.append((sc.d, sc.p, sc.world, sc.scan_phase, why))
+    assert not bad, bad[:5]
+
+
+def test_start_pose_and_bounded_errors() -> None:
+    """A cell proved for a start offset laterally and in heading, with laser and compass
+    errors: reference runs with starts inside the ranges and constant biases at the
+    bounds (``witness_errors``) agree with it."""
+    spec = CertifySpec("paper", (60.0, 62.5), (900.0, 902.5), cell=2.5, min_cell=2.5,
+                       witness_runs=2, lateral=(-1.0, 1.0), laser_abs=1.0,
+                       compass=math.radians(0.05))
+    table = load("paper")
+    res = certify(spec, table)
+    (cell,) = res.cells
+    assert cell.verdict in ALLOWED, cell.reason
+    data = res.to_json()
+    assert data["bounded_errors"] and data["laser_error"] == {"abs_mm": 1.0, "rel": 0.0}
+    assert CertifyResult.from_json(data).to_json() == data
+    rng = np.random.default_rng(12)
+    for _ in range(24):
+        world = {"start_offset": float(rng.uniform(*spec.start)),
+                 "start_lateral": float(rng.uniform(*spec.lateral))}
+        sc = Scenario(float(rng.uniform(60.0, 62.5)), float(rng.uniform(900.0, 902.5)),
+                      world=world, scan_phase=_phase(rng), faults=witness_errors(spec, rng))
+        out = simulate(table, sc, record=False)
+        metrics = {n: float(getattr(out.metrics, n)) for n in METRICS}
+        why = _agrees(cell, out.kind, metrics, out.acceptance.passed)
+        assert not why, (sc, why)
+
+
+def test_witness_errors_stay_within_the_bounds() -> None:
+    spec = CertifySpec("paper", (60.0, 62.5), (900.0, 902.5), laser_abs=10.7,
+                       compass=math.radians(0.5))
+    rng = np.random.default_rng(0)
+    seen = set()
+    for _ in range(50):
+        for f in witness_errors(spec, rng):
+            sensor, value = f.split(":bias=")
+            seen.add(f)
+            if sensor == "S*":
+                assert abs(int(value)) == 10        # an integer <= the bound
+            else:
+                assert sensor == "heading" and abs(float(value)) == spec.compass
+    assert len(seen) == 4                           # both signs of both sensors
+
+
+def test_spread_boxes_inside_the_domain() -> None:
+    spec = CertifySpec("paper", (39.0, 104.0), (688.4, 960.0), min_cell=2.5)
+    for k in (1, 4, 7, 12):
+        boxes = spread_boxes(spec, k)
+        assert len(boxes) == k == len(set(boxes))
+        for d0, d1, p0, p1 in boxes:
+            assert 39.0 <= d0 < d1 <= 104.0 and 688.4 <= p0 < p1 <= 960.0
+            assert d1 - d0 == pytest.approx(2.5) and p1 - p0 == pytest.approx(2.5)
+    assert spread_boxes(spec, 0) == []
