@@ -31,9 +31,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--d", metavar="A:B", help="lateral distances [mm] (default: 0.15 W to "
                    "0.40 W, section 5)")
     p.add_argument("--p", metavar="A:B", help="gap lengths [mm] (default: p_min to 2 L)")
-    p.add_argument("--cell", type=float, default=10.0, metavar="MM",
+    p.add_argument("--cell", type=float, default=2.5, metavar="MM",
                    help="side of the first cells [mm]")
-    p.add_argument("--min-cell", type=float, default=2.5, metavar="MM",
+    p.add_argument("--min-cell", type=float, default=1.25, metavar="MM",
                    help="smallest side a cell is split to [mm]")
     p.add_argument("--start", metavar="A:B", default="239:241",
                    help="start positions: the moving car's front bumper this far ahead of the "

@@ -84,8 +84,8 @@ class CertifySpec:
     rules: str
     d: tuple[float, float]
     p: tuple[float, float]
-    cell: float = 10.0
-    min_cell: float = 2.5
+    cell: float = 2.5
+    min_cell: float = 1.25
     start: tuple[float, float] = (239.0, 241.0)
     phases: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
     budget: int = 5000
