@@ -119,3 +119,21 @@ def test_dask_local_cluster_matches_local() -> None:
     dask = sweep(SPEC, executor=dask_executor(workers=1, processes=False), chunk=2)
     assert [r["outcome"] for r in dask.rows] == [r["outcome"] for r in local.rows]
     assert [r["d"] for r in dask.rows] == [r["d"] for r in local.rows]
+
+
+def test_an_edited_table_file_is_loaded_anew(tmp_path: Path) -> None:
+    """The sweep's table cache is keyed by the file's text, not its name: a sweep in
+    the same process after an edit runs the edited table."""
+    from baliza.rules import bundled_tables
+    from baliza.verify.sweep.grid import _table
+
+    text = Path(bundled_tables()["paper"]).read_text(encoding="utf-8")
+    path = tmp_path / "mine.yaml"
+    path.write_text(text, encoding="utf-8")
+    first = _table(str(path))
+    assert _table(str(path)) is first
+    path.write_text(text.replace("steer: -atan(l / R)", "steer: atan(l / R)", 1),
+                    encoding="utf-8")
+    edited = _table(str(path))
+    assert edited is not first
+    assert str(edited.state("ARC1").outputs["steer"]) != str(first.state("ARC1").outputs["steer"])

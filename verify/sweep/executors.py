@@ -9,8 +9,6 @@ so the CSV is appended and ``--resume`` works exactly as locally.
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
 import uuid
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -118,11 +116,12 @@ def on_worker(fn: Callable[[Any, Any], Any], spec: Any, source: tuple[str, str],
     table it cached for an earlier sweep of the same path, even after the file changed.
     Here the table is cached under its name and a hash of its text.
     """
-    from baliza.rules import load_text
     from baliza.verify.sweep import grid
 
     text, name = source
-    key = f"{name}#sha256={hashlib.sha256(text.encode('utf-8')).hexdigest()}"
-    if key not in grid._TABLES:
-        grid._TABLES[key] = load_text(text, name)
-    return fn(dataclasses.replace(spec, rules=key), part)
+    # the spec keeps the user's name of the table (replay commands use it)
+    token = grid._GIVEN.set({spec.rules: grid.cached_table(text, name)})
+    try:
+        return fn(spec, part)
+    finally:
+        grid._GIVEN.reset(token)

@@ -35,6 +35,7 @@ import struct
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
+from contextvars import ContextVar
 from dataclasses import dataclass
 from typing import Any, TextIO
 
@@ -162,16 +163,42 @@ def linspace(lo: float, hi: float, n: int) -> tuple[float, ...]:
     return tuple(float(v) for v in np.linspace(lo, hi, n))
 
 
+#: loaded tables by ``name#sha256=<hash of the text>``: an edited file is loaded anew
 _TABLES: dict[str, Table] = {}
+#: tables a Dask task runs, by the name the spec gives (:func:`executors.on_worker`)
+_GIVEN: ContextVar[dict[str, Table] | None] = ContextVar("baliza_given_tables", default=None)
+
+
+def table_key(text: str, name: str) -> str:
+    """The cache key of a table's text read from file ``name``."""
+    return f"{name}#sha256={hashlib.sha256(text.encode('utf-8')).hexdigest()}"
+
+
+def cached_table(text: str, name: str) -> Table:
+    """The table of ``text`` (read from ``name``), loaded once per distinct text."""
+    key = table_key(text, name)
+    t = _TABLES.get(key)
+    if t is None:
+        from baliza.rules import load_text
+
+        t = _TABLES[key] = load_text(text, name)
+    return t
 
 
 def _table(rules: str) -> Table:
-    t = _TABLES.get(rules)
-    if t is None:
-        from baliza.rules import load
+    """The table ``rules`` names, as its file reads now (or as the client sent it, in
+    a Dask task)."""
+    given = _GIVEN.get()
+    if given is not None and rules in given:
+        return given[rules]
+    from baliza.rules.errors import RuleError, RuleErrors
+    from baliza.rules.loader import read_source
 
-        t = _TABLES[rules] = load(rules)
-    return t
+    try:
+        text, name = read_source(rules)
+    except RuleError as exc:
+        raise RuleErrors([exc]) from None
+    return cached_table(text, name)
 
 
 def run_chunk(spec: SweepSpec, cells: Sequence[tuple[float, float]]) -> list[dict[str, Any]]:
