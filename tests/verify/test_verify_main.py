@@ -40,7 +40,8 @@ def test_verify_paper_fails_on_the_closed_loop_counterexample(
         verify_paper: tuple[int, dict[str, Any]], capsys: pytest.CaptureFixture[str]) -> None:
     rc, data = verify_paper
     assert rc == 1 and data["verdict"] == "violated" and data["exit_code"] == 1
-    cl = [r for r in data["results"] if r["kind"].startswith("closed-loop.")]
+    cl = [r for r in data["results"] if r["kind"].startswith("closed-loop.")
+          and r["kind"] != "closed-loop.certify"]
     assert len(cl) == 1
     r = cl[0]
     assert r["kind"] == "closed-loop.acceptance" and r["id"] == "closed-loop.acceptance"
@@ -113,3 +114,16 @@ def test_cli_default_budget_is_the_library_default() -> None:
     from baliza.commands.verify import SEARCH_BUDGET as CLI_BUDGET
 
     assert CLI_BUDGET == SEARCH_BUDGET
+
+
+def test_verify_paper_has_a_coarse_certificate(verify_paper: tuple[int, dict[str, Any]]
+                                               ) -> None:
+    """Four 2.5 mm cells spread over the domain, each decided for every run in it: an
+    info result (a proof for those cells only), never an error on paper."""
+    _, data = verify_paper
+    (r,) = [r for r in data["results"] if r["kind"] == "closed-loop.certify"]
+    assert r["verdict"] == "proved" and r["severity"] == "info"
+    assert "4 cells of 2.5 mm" in r["message"] and "for these cells only" in r["message"]
+    cells = r["details"]["cells"]
+    assert len(cells) == 4
+    assert {c["verdict"] for c in cells} <= {"parks", "parks-short", "refuses", "safe"}
