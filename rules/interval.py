@@ -52,21 +52,35 @@ LIBM_ULPS = 4
 _INF = np.inf
 
 
-def _down(a: Any) -> FloatArray:
-    return np.asarray(np.nextafter(a, -_INF), dtype=float)
+#: 2**-52: ``abs(a) * _EPS`` is at least the spacing of the floats at ``a`` (exact for a
+#: normal product; a subnormal one rounds to a multiple of 2**-1074 no smaller)
+_EPS = 2.0 ** -52
+#: the smallest subnormal, so that 0 moves too
+_TINY = 2.0 ** -1074
 
 
-def _up(a: Any) -> FloatArray:
-    return np.asarray(np.nextafter(a, _INF), dtype=float)
+def _down(a: Any, ulps: int = 1) -> FloatArray:
+    """A float at or below ``a`` minus ``ulps`` spacings of the floats at ``a`` (so at or
+    below ``nextafter`` applied ``ulps`` times towards -inf).
+
+    ``a - (|a| ulps 2**-52 + ulps 2**-1074)`` in round-to-nearest: the subtrahend is at
+    least ``ulps`` spacings, ``a`` minus that many spacings is a float, and rounding is
+    monotone. Four array operations instead of ``nextafter``, which costs about five
+    times as much on large arrays. Where ``a`` is infinite the difference is NaN and
+    ``fmin`` keeps ``a``.
+    """
+    a = np.asarray(a, dtype=float)
+    return np.asarray(np.fmin(a - (np.abs(a) * (ulps * _EPS) + ulps * _TINY), a))
+
+
+def _up(a: Any, ulps: int = 1) -> FloatArray:
+    """A float at or above ``a`` plus ``ulps`` spacings (the mirror of :func:`_down`)."""
+    a = np.asarray(a, dtype=float)
+    return np.asarray(np.fmax(a + (np.abs(a) * (ulps * _EPS) + ulps * _TINY), a))
 
 
 def _widen(lo: Any, hi: Any, ulps: int = LIBM_ULPS) -> tuple[FloatArray, FloatArray]:
-    lo_a = np.asarray(lo, dtype=float)
-    hi_a = np.asarray(hi, dtype=float)
-    for _ in range(ulps):
-        lo_a = _down(lo_a)
-        hi_a = _up(hi_a)
-    return lo_a, hi_a
+    return _down(lo, ulps), _up(hi, ulps)
 
 
 @dataclass(frozen=True)

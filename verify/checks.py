@@ -179,16 +179,20 @@ def certificate_results(table: Table, rules: str | None = None, *,
     """
     if cells <= 0:
         return []
-    from baliza.verify.certify.cells import CertifySpec, certify, spread_boxes
+    from baliza.verify.certify.cells import (
+        CertifySpec,
+        certify,
+        default_domain,
+        spread_boxes,
+    )
 
     t0 = time.perf_counter()
     name = rules if rules is not None else table.file
-    c = table.constants
     loc = Location.of(table.loc)
     try:
-        spec = CertifySpec(name, (0.15 * c["W"], 0.40 * c["W"]),
-                           (float(c.get("p_min", c["L"])), 2 * c["L"]), cell=2.5,
-                           min_cell=2.5, witness_runs=6, chunk=max(1, cells))
+        d, p = default_domain(table)
+        spec = CertifySpec(name, d, p, cell=2.5, min_cell=2.5, witness_runs=6,
+                           chunk=max(1, cells))
         res = certify(spec, table, boxes=spread_boxes(spec, cells), workers=1)
     except (KeyError, ValueError) as exc:
         return [Result("closed-loop.certify", "closed-loop.certify", Verdict.UNKNOWN, loc,

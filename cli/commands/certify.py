@@ -63,6 +63,8 @@ def add_parser(sub: Any) -> None:
                    help="local worker processes or a Dask cluster")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask scheduler address (default: a LocalCluster)")
+    p.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
+                   help="seconds to wait for the Dask scheduler before giving up (default 10)")
     p.add_argument("--json", action="store_true", help="the whole certificate as JSON")
     p.add_argument("--sarif", metavar="FILE", help="violated and unknown cells as SARIF 2.1.0")
     p.add_argument("--plot", metavar="FILE", help="the verdict map with the verifier's p*(d)")
@@ -102,6 +104,7 @@ def _check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, float]]:
     opt.integer("budget", args.budget, lo=1, hi=10_000_000)
     opt.integer("witness_runs", args.witness_runs, lo=0, hi=10_000)
     opt.integer("workers", args.workers, lo=1, hi=1024)
+    opt.number("connect_timeout", args.connect_timeout, positive=True, hi=3600.0)
     opt.plot_file("plot", args.plot)
     opt.output_file("sarif", args.sarif)
     if args.scheduler and args.backend != "dask":
@@ -145,13 +148,9 @@ def _phases(text: str, dt: float = 0.02, period: float = 0.1) -> tuple[int, ...]
     at or after the scan time)."""
     from baliza.main import UsageError
 
-    parts = text.split(":")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        lo, hi = float(parts[0]), float(parts[1])
-    except ValueError:
-        raise UsageError(f"--scan-phase must be A:B (seconds), got {text!r}") from None
+    span = _range(text, "scan-phase")
+    assert span is not None
+    lo, hi = span
     if not (0.0 <= lo < hi <= period):
         raise UsageError(f"--scan-phase: need 0 <= A < B <= {period:g}")
 
@@ -161,14 +160,14 @@ def _phases(text: str, dt: float = 0.02, period: float = 0.1) -> tuple[int, ...]
     return tuple(range(step(lo), step(hi - 1e-7) + 1))
 
 
-def _dask(scheduler: str | None, workers: int) -> Any:
+def _dask(scheduler: str | None, workers: int, connect_timeout: float) -> Any:
     """The Dask runner, its scheduler reached now (a usage error if it cannot be)."""
     from baliza.main import UsageError
     from baliza.verify.certify.cells import dask_runner
     from baliza.verify.sweep.executors import SchedulerUnreachable
 
     try:
-        return dask_runner(scheduler, workers)
+        return dask_runner(scheduler, workers, connect_timeout)
     except ImportError:
         raise UsageError("the dask backend needs 'pip install baliza[dask]'") from None
     except SchedulerUnreachable as exc:
@@ -177,7 +176,7 @@ def _dask(scheduler: str | None, workers: int) -> Any:
 
 def cmd_certify(args: argparse.Namespace) -> int:
     from baliza.rules import load
-    from baliza.verify.certify.cells import CertifySpec, certify, local_runner
+    from baliza.verify.certify.cells import CertifySpec, certify, default_domain, local_runner
     from baliza.verify.progress import Progress, showing
 
     d, p, start = _check(args)
@@ -191,11 +190,9 @@ def cmd_certify(args: argparse.Namespace) -> int:
         raise UsageError("--start-heading must lie within [-45, 45] deg")
     errors = _errors(args)
     table = load(args.rules)
-    c = table.constants
-    if d is None:
-        d = (0.15 * c["W"], 0.40 * c["W"])
-    if p is None:
-        p = (float(c.get("p_min", c["L"])), 2 * c["L"])
+    if d is None or p is None:
+        dd, pp = default_domain(table)
+        d, p = d or dd, p or pp
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     spec = CertifySpec(args.rules, d, p, cell=args.cell, min_cell=args.min_cell, start=start,
                        budget=args.budget, witness_runs=args.witness_runs, phases=phases,
@@ -203,7 +200,8 @@ def cmd_certify(args: argparse.Namespace) -> int:
                                                  math.radians(heading_deg[1])),
                        laser_abs=errors["laser_abs"], laser_rel=errors["laser_rel"],
                        compass=errors["compass"], odometer_rel=errors["odometer_rel"])
-    runner = _dask(args.scheduler, workers) if args.backend == "dask" else local_runner(workers)
+    runner = (_dask(args.scheduler, workers, args.connect_timeout) if args.backend == "dask"
+              else local_runner(workers))
     with showing(Progress(sys.stderr)):
         result = certify(spec, table, runner=runner, workers=workers)
     if args.plot:

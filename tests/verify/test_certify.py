@@ -233,3 +233,40 @@ def test_cli_certify_json_sarif_plot(tmp_path: Path, capsys: pytest.CaptureFixtu
                                   ["--start-lateral", "a:b"]])
 def test_cli_certify_bad_options_exit_2(argv: list[str]) -> None:
     assert main(["certify", "paper", *argv]) == 2
+
+
+def test_narrowing_is_exact_at_a_comparison_and_slack_below_a_sum() -> None:
+    """A guard ``R >= R_min`` that held narrows R to ``[R_min, hi]`` exactly (the floats
+    are compared as they are); ``odometer - x_gap >= p_min`` narrows ``x_gap`` through
+    the subtraction, with a slack for the rounding of the scalar difference."""
+    from baliza.verify.certify.reach import narrow_guard
+
+    table = load("paper")
+    guards = {tr.id: tr.guard for tr in table.transitions}
+    consts = {k: Interval.point(v) for k, v in table.constants.items()}
+    r_min = table.constants["R_min"]
+    env = {**consts, "R": Interval.of([570.0, 500.0], [590.0, 585.0])}
+    out = narrow_guard(guards["S3.go"], True, env, {"R"})
+    assert out["R"].lo.tolist() == [r_min, r_min] and out["R"].hi.tolist() == [590.0, 585.0]
+    out = narrow_guard(guards["S3.go"], False, env, {"R"})
+    assert out["R"].hi.tolist() == [r_min, r_min] and out["R"].lo.tolist() == [570.0, 500.0]
+    p_min = table.constants["p_min"]
+    env = {**consts, "odometer": Interval.of([1000.0], [1000.0]),
+           "x_gap": Interval.of([0.0], [400.0]), "SF1": Interval.of([100.0], [100.0])}
+    out = narrow_guard(guards["S1.gap-found"], True, env, {"x_gap"})
+    hi = float(out["x_gap"].hi[0])
+    assert 1000.0 - p_min < hi <= 1000.0 - p_min + 1e-8
+
+
+def test_a_mixed_cell_that_can_be_split_is_followed_no_further() -> None:
+    """A 2.5 mm cell on the park/refuse edge: once a parked and a refused run are both
+    possible the reach stops following it (it is to be split anyway) and the cell is
+    classified "split" (at the minimum cell size it is followed to the end: the edge
+    cells of ``test_certify_soundness``)."""
+    table = load("paper")
+    box = (61.25, 62.5, 800.0, 801.25)
+    spec = CertifySpec("paper", (61.25, 62.5), (800.0, 801.25), cell=1.25, min_cell=0.625)
+    (row,) = analyse_chunk(spec, [box])
+    assert row["stopped"] and row["parked"] and row["refused"] and not row["collide"]
+    verdict, reason, refine = classify(row, table)
+    assert verdict is None and refine and "split" in reason

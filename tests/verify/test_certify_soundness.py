@@ -59,17 +59,13 @@ BOXES = [(60.0, 62.5, 700.0, 702.5), (60.0, 62.5, 702.5, 705.0),
          (60.0, 62.5, 900.0, 902.5), (62.5, 65.0, 900.0, 902.5)]
 
 
-def test_two_thousand_reference_runs_agree() -> None:
-    spec = CertifySpec("paper", (60.0, 65.0), (700.0, 905.0), cell=2.5, min_cell=2.5,
-                       witness_runs=2, chunk=len(BOXES))
-    cells = certify(spec, load("paper"), boxes=BOXES).cells
+def _runs_agree(cells: list[CellVerdict], spec: CertifySpec, n: int, seed: int) -> None:
+    """``n`` batch-kernel runs at random points, starts and phases of the decided
+    ``cells``, each ending as its cell's verdict allows."""
     decided = [c for c in cells if c.verdict in ALLOWED]
-    kinds = {c.verdict for c in decided}
-    # both sides of the edge are proved, or the test would check little
-    assert "refuses" in kinds and kinds & {"parks", "parks-short"}, [c.reason for c in cells]
-    rng = np.random.default_rng(11)
+    rng = np.random.default_rng(seed)
     scs, owner = [], []
-    for k in range(2000):
+    for k in range(n):
         cell = decided[k % len(decided)]
         d0, d1, p0, p1 = cell.box
         scs.append(Scenario(float(rng.uniform(d0, d1)), float(rng.uniform(p0, p1)),
@@ -86,6 +82,37 @@ def test_two_thousand_reference_runs_agree() -> None:
         if why:
             bad.append((sc.d, sc.p, sc.world, sc.scan_phase, why))
     assert not bad, bad[:5]
+
+
+def test_two_thousand_reference_runs_agree() -> None:
+    spec = CertifySpec("paper", (60.0, 65.0), (700.0, 905.0), cell=2.5, min_cell=2.5,
+                       witness_runs=2, chunk=len(BOXES))
+    cells = certify(spec, load("paper"), boxes=BOXES).cells
+    kinds = {c.verdict for c in cells}
+    # both sides of the edge are proved, or the test would check little
+    assert "refuses" in kinds and kinds & {"parks", "parks-short"}, [c.reason for c in cells]
+    _runs_agree(cells, spec, 2000, seed=11)
+
+
+#: 1.25 mm cells of paper at the park/refuse edge (p*(61.25) ~ 802 mm): refused just
+#: below the band where the latched gap (quantised by the scans) may fall on either
+#: side of R_min, parked and refused runs inside it, parked above
+EDGE = [(61.25, 62.5, 793.75, 795.0), (61.25, 62.5, 800.0, 801.25),
+        (61.25, 62.5, 807.5, 808.75), (61.25, 62.5, 813.75, 815.0)]
+
+
+def test_cells_at_the_edge_agree_with_reference_runs() -> None:
+    """Where the refusal guard ``R >= R_min`` is undecided over a cell, the lanes that
+    fire it are narrowed to ``R >= R_min`` exactly (no slack: the scalar backend
+    compares the floats exactly), so the arcs' invariant ``R >= R_min`` is proved and
+    the mixed cells are ``safe``. 1200 reference runs agree with every verdict."""
+    spec = CertifySpec("paper", (61.25, 62.5), (793.75, 815.0), cell=1.25, min_cell=1.25,
+                       witness_runs=2, chunk=len(EDGE))
+    cells = certify(spec, load("paper"), boxes=EDGE).cells
+    assert [c.verdict for c in cells] == ["refuses", "safe", "safe", "parks-short"], \
+        [c.reason for c in cells]
+    assert all("parked, refused" in c.reason for c in cells[1:3])
+    _runs_agree(cells, spec, 1200, seed=13)
 
 
 def test_start_pose_and_bounded_errors() -> None:

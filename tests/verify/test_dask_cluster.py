@@ -233,12 +233,12 @@ def test_certify_on_the_cluster_matches_local(cluster: Cluster,
 
 def test_certify_unreachable_scheduler_is_a_usage_error(
         capsys: pytest.CaptureFixture[str]) -> None:
-    # a port nobody listens on; certify has no --connect-timeout: its dask runner waits
-    # the default 10 s
+    # a port nobody listens on, given up after --connect-timeout
     address = f"tcp://127.0.0.1:{_free_port()}"
     t0 = time.perf_counter()
-    assert main([*CERTIFY, "--backend", "dask", "--scheduler", address]) == 2
-    assert time.perf_counter() - t0 < 20.0
+    assert main([*CERTIFY, "--backend", "dask", "--scheduler", address,
+                 "--connect-timeout", "2"]) == 2
+    assert time.perf_counter() - t0 < 10.0
     captured = capsys.readouterr()
     assert captured.out == ""
     assert captured.err.startswith("baliza certify: error: cannot reach the Dask scheduler")

@@ -237,6 +237,15 @@ class CertifyResult:
 
 
 # ------------------------------------------------------------------ analysis
+def default_domain(table: Table) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The domain of the paper's Fig. 9, as ``baliza sweep`` draws it: d from 0.15 W to
+    0.40 W, p from p_min to 2 L [mm] (:func:`verify.sweep.grid.default_ranges`)."""
+    from baliza.verify.sweep.grid import default_ranges
+
+    (d_lo, d_hi, _), (p_lo, p_hi, _) = default_ranges(table)
+    return (d_lo, d_hi), (p_lo, p_hi)
+
+
 def analyse_chunk(spec: CertifySpec, boxes: Sequence[Box]) -> list[dict[str, Any]]:
     """The reach facts of ``boxes`` as plain dicts (picklable: a worker's job)."""
     from baliza.verify.sweep.grid import _table
@@ -247,7 +256,9 @@ def analyse_chunk(spec: CertifySpec, boxes: Sequence[Box]) -> list[dict[str, Any
     facts = reach(table, Interval.of(b[:, 0], b[:, 1]), Interval.of(b[:, 2], b[:, 3]),
                   Interval.of(np.full(n, spec.start[0]), np.full(n, spec.start[1])),
                   spec.reach_config(), lateral=Interval.of(*spec.lateral),
-                  heading=Interval.of(*spec.heading))
+                  heading=Interval.of(*spec.heading),
+                  stop_mixed=np.array([bool(split((r[0], r[1], r[2], r[3]), spec.min_cell))
+                                      for r in b.tolist()], dtype=bool))
     return [_facts_row(facts, i) for i in range(n)]
 
 
@@ -262,6 +273,7 @@ def _facts_row(f: CellFacts, i: int) -> dict[str, Any]:
                     for k in f.metric_lo},
         "contact": [k for k, v in f.contact.items() if v[i]],
         "invariant": [k for k, v in f.invariant.items() if v[i]],
+        "stopped": bool(f.stopped[i]),
         "notes": list(f.notes),
     }
 
@@ -283,6 +295,9 @@ def classify(row: dict[str, Any], table: Table) -> tuple[str | None, str, bool]:
         if row["invariant"]:
             what.append("a failure of invariant " + ", ".join(row["invariant"]))
         return None, " and ".join(what) + " not excluded", True
+    if row.get("stopped"):
+        return None, "both parked and refused runs possible (followed no further: split)", \
+            True
     outcomes = [k for k in ("parked", "refused", "timeout") if row[k]]
     if outcomes == ["parked"]:
         failing = [k for k, v in row["crit_fail"].items() if v]
@@ -445,22 +460,34 @@ def _broken_invariant(table: Table, ctrl: Any) -> tuple[str, float] | None:
     return None
 
 
+def witness_chunk(spec: CertifySpec, items: Sequence[tuple[Box, int]]
+                  ) -> list[dict[str, Any] | None]:
+    """:func:`find_witness` of each ``(box, seed)`` (picklable: a worker's job)."""
+    from baliza.verify.sweep.grid import _table
+
+    table = _table(spec.rules)
+    return [find_witness(spec, table, box, seed) for box, seed in items]
+
+
 # ------------------------------------------------------------------ the driver
-Runner = Callable[[CertifySpec, list[list[Box]]], Iterator[list[dict[str, Any]]]]
+#: ``run(spec, chunks, fn=analyse_chunk)``: ``fn(spec, chunk)`` of every chunk, in order
+Runner = Callable[..., Iterator[list[Any]]]
 
 
 def local_runner(workers: int) -> Runner:
     """Chunks on ``workers`` local processes (in this process for ``workers <= 1``)."""
 
-    def run(spec: CertifySpec, chunks: list[list[Box]]) -> Iterator[list[dict[str, Any]]]:
+    def run(spec: CertifySpec, chunks: list[list[Any]],
+            fn: Callable[[CertifySpec, Any], list[Any]] = analyse_chunk
+            ) -> Iterator[list[Any]]:
         if workers <= 1 or len(chunks) <= 1:
             for ch in chunks:
-                yield analyse_chunk(spec, ch)
+                yield fn(spec, ch)
             return
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            yield from pool.map(analyse_chunk, [spec] * len(chunks), chunks)
+            yield from pool.map(fn, [spec] * len(chunks), chunks)
 
     return run
 
@@ -474,7 +501,9 @@ def dask_runner(scheduler: str | None, workers: int, connect_timeout: float = 10
     if scheduler is not None:
         _connect(Client, scheduler, connect_timeout).close()
 
-    def run(spec: CertifySpec, chunks: list[list[Box]]) -> Iterator[list[dict[str, Any]]]:
+    def run(spec: CertifySpec, chunks: list[list[Any]],
+            fn: Callable[[CertifySpec, Any], list[Any]] = analyse_chunk
+            ) -> Iterator[list[Any]]:
         cluster: Any = None
         if scheduler is None:
             cluster = LocalCluster(n_workers=max(1, workers), processes=True,
@@ -484,7 +513,7 @@ def dask_runner(scheduler: str | None, workers: int, connect_timeout: float = 10
             client = _connect(Client, scheduler, connect_timeout)
         try:
             # the workers run this process's table (not the file as they would read it)
-            futures = submit_chunks(client, analyse_chunk, spec, chunks)
+            futures = submit_chunks(client, fn, spec, chunks)
             for fut in futures:  # in order: the result does not depend on the cluster
                 yield fut.result()
         finally:
@@ -541,9 +570,17 @@ def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
             else:
                 worst = worst_case(row, table) if verdict in ("parks", "parks-short") else {}
                 done.append(CellVerdict(box, verdict, reason, worst))
-    for i, (box, reason) in enumerate(to_try):
-        note("certify (reference runs)", i, len(to_try))
-        w = find_witness(spec, table, box, seed=i)
+    witnesses: list[dict[str, Any] | None] = []
+    items = [(box, i) for i, (box, _reason) in enumerate(to_try)]
+    if items:
+        # a few cells per job, so that the workers share the cells evenly
+        per = max(1, min(16, math.ceil(len(items) / max(1, 4 * workers))))
+        note("certify (reference runs)", 0, len(items))
+        for part in run(spec, [items[i:i + per] for i in range(0, len(items), per)],
+                        fn=witness_chunk):
+            witnesses.extend(part)
+            note("certify (reference runs)", len(witnesses), len(items))
+    for (box, reason), w in zip(to_try, witnesses, strict=True):
         if w is not None:
             done.append(CellVerdict(box, "violated", f"{w['outcome']} in a reference run "
                                     f"({reason} by the analysis)", witness=w))

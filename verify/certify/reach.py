@@ -119,6 +119,11 @@ class CellFacts:
     ``may_*`` flags: some run of the cell may end so (or may err, may touch).
     ``metric_lo/hi``: the hull of the final metrics over the parked runs.
     ``crit_may_fail/pass``: some parked run may miss / may meet the criterion.
+    ``stopped``: the reach stopped following the cell once both a parked and a refused
+    run were possible (asked for by ``stop_mixed``: the cell is to be split anyway).
+    The lanes of a cell where a contact, an error or an invariant failure became
+    possible are dropped too: its verdict cannot be decided at this size, and what it
+    may do later no longer matters (its ``contact`` lists the obstacles met so far).
     """
 
     n: int
@@ -134,6 +139,7 @@ class CellFacts:
     metric_hi: dict[str, FloatArray]
     contact: dict[str, BoolArray]
     invariant: dict[str, BoolArray] = field(default_factory=dict)
+    stopped: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     notes: list[str] = field(default_factory=list)
 
     @staticmethod
@@ -146,6 +152,7 @@ class CellFacts:
             {m: np.full(n, np.inf) for m in METRICS},
             {m: np.full(n, -np.inf) for m in METRICS},
             {o: z.copy() for o in OBSTACLES},
+            stopped=z.copy(),
         )
 
 
@@ -225,19 +232,27 @@ class _Lanes:
 
 
 def _narrow(e: Expr, target: Interval, env: dict[str, Interval], names: set[str],
-            out: dict[str, Interval]) -> None:
+            out: dict[str, Interval], exact: bool = False) -> None:
     """Narrow the lane variables ``names`` in ``out`` so that ``e`` can lie in ``target``
-    (backward propagation through ``+ - neg``; other nodes are left alone)."""
-    slack = 1e-9
+    (backward propagation through ``+ - neg``; other nodes are left alone).
+
+    ``exact``: ``target`` bounds the scalar value of ``e`` itself (``e`` is a side of
+    the comparison, or its negation: no rounding lies between them), so a variable
+    ``e`` is narrowed to ``target`` as it is. Below a ``+`` or ``-`` the scalar sum is
+    rounded, and a slack covers that rounding.
+    """
     if isinstance(e, Name):
         if e.id in names:
             cur = out.get(e.id, env[e.id])
-            lo = np.maximum(cur.lo, target.lo - slack - 1e-12 * np.abs(target.lo))
-            hi = np.minimum(cur.hi, target.hi + slack + 1e-12 * np.abs(target.hi))
-            out[e.id] = Interval(np.asarray(lo), np.asarray(hi))
+            t_lo, t_hi = target.lo, target.hi
+            if not exact:
+                t_lo = t_lo - 1e-9 - 1e-12 * np.abs(t_lo)
+                t_hi = t_hi + 1e-9 + 1e-12 * np.abs(t_hi)
+            out[e.id] = Interval(np.asarray(np.maximum(cur.lo, t_lo)),
+                                 np.asarray(np.minimum(cur.hi, t_hi)))
         return
     if isinstance(e, Unary) and e.op == "-":
-        _narrow(e.operand, -target, env, names, out)
+        _narrow(e.operand, -target, env, names, out, exact)
         return
     if isinstance(e, Binary) and e.op in ("+", "-"):
         fl, fr = compile_interval(e.left), compile_interval(e.right)
@@ -282,12 +297,13 @@ def narrow_guard(e: Expr, want: bool, env: dict[str, Interval], names: set[str]
     def full(a: Any) -> FloatArray:
         return np.broadcast_to(np.asarray(a, dtype=float), shape).copy()
 
+    # the scalar backend compares the two sides' floats exactly, and lv/rv enclose them
     if op in ("<", "<="):   # left <= right
-        _narrow(e.left, Interval(-inf, full(rv.hi)), env, names, out)
-        _narrow(e.right, Interval(full(lv.lo), inf), {**env, **out}, names, out)
+        _narrow(e.left, Interval(-inf, full(rv.hi)), env, names, out, exact=True)
+        _narrow(e.right, Interval(full(lv.lo), inf), {**env, **out}, names, out, exact=True)
     else:                   # left >= right
-        _narrow(e.left, Interval(full(rv.lo), inf), env, names, out)
-        _narrow(e.right, Interval(-inf, full(lv.hi)), {**env, **out}, names, out)
+        _narrow(e.left, Interval(full(rv.lo), inf), env, names, out, exact=True)
+        _narrow(e.right, Interval(-inf, full(lv.hi)), {**env, **out}, names, out, exact=True)
     return out
 
 
@@ -301,7 +317,6 @@ class _Compiled:
         self.finals = {self.code[s.name] for s in table.states if s.final}
         self.regs = [r.name for r in table.registers]
         inputs = {i.name for i in table.inputs}
-        self.domains = {i.name: (i.lo, i.hi) for i in table.inputs}
         unknown = inputs - set(BEAMS) - {"heading", "odometer"}
         if unknown:
             raise ValueError(f"the certificate knows no input {', '.join(sorted(unknown))}")
@@ -374,6 +389,11 @@ class _Compiled:
                 for name, near in self.within(horizon).items()}
 
 
+def _take_env(env: dict[str, Interval], idx: IntArray) -> dict[str, Interval]:
+    """The lanes ``idx`` of an environment (constants, one value for all, stay)."""
+    return {k: (v.take(idx) if np.ndim(v.lo) else v) for k, v in env.items()}
+
+
 def _wrap(phi: Interval) -> Interval:
     """Enclosure of :func:`sim.vehicle.wrap_angle` (identity up to rounding inside
     (-pi, pi); the full circle where the box may wrap)."""
@@ -385,13 +405,16 @@ def _wrap(phi: Interval) -> Interval:
 
 def reach(table: Table, d: Interval, p: Interval, start: Interval,
           cfg: ReachConfig | None = None, lateral: Interval | None = None,
-          heading: Interval | None = None) -> CellFacts:
+          heading: Interval | None = None, stop_mixed: BoolArray | None = None
+          ) -> CellFacts:
     """Run the closed loop of ``table`` on every cell ``d x p`` [mm] with the moving car's
     front bumper starting ``start`` [mm] ahead of the rear car's rear bumper (the
     ``start_offset`` of :meth:`sim.world.World.paper`), for every scan phase of
     ``cfg.phases``. The start pose is offset by ``lateral`` [mm] (towards the road) and
     ``heading`` [rad] (default 0: on the centreline, straight); the sensor errors are
-    those bounded by ``cfg`` (default none).
+    those bounded by ``cfg`` (default none). The cells of ``stop_mixed`` (a mask) are
+    no longer followed once both a parked and a refused run are possible
+    (:attr:`CellFacts.stopped`).
 
     Returns
     -------
@@ -402,7 +425,10 @@ def reach(table: Table, d: Interval, p: Interval, start: Interval,
     comp = _Compiled(table)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         # infinite bounds are part of the arithmetic (a possibly parallel beam)
-        return _Reach(comp, d, p, start, cfg, lateral, heading).run()
+        r = _Reach(comp, d, p, start, cfg, lateral, heading)
+        if stop_mixed is not None:
+            r.stop_mixed = np.asarray(stop_mixed, dtype=bool)
+        return r.run()
 
 
 class _Reach:
@@ -443,6 +469,7 @@ class _Reach:
         self.needed = comp.beams_needed(self.steps + 1)
         self.horizon_guards = comp.guards_within(self.steps + 1)
         self.trace: list[tuple[int, dict[str, int]]] | None = None
+        self.stop_mixed = np.zeros(n, dtype=bool)
 
     # -- lanes -------------------------------------------------------------
     def initial(self) -> _Lanes:
@@ -506,7 +533,7 @@ class _Reach:
         env_all = self.env(lanes)
         for st in np.unique(lanes.cols["st"]):
             idx = np.flatnonzero(lanes.cols["st"] == st)
-            env = {k: (v.take(idx) if np.ndim(v.lo) else v) for k, v in env_all.items()}
+            env = _take_env(env_all, idx)
             for guard, beams in self.horizon_guards[int(st)]:
                 g, _ = guard(env)
                 assert isinstance(g, Bool3)
@@ -520,6 +547,12 @@ class _Reach:
     def read(self, sub: _Lanes) -> _Lanes:
         """The readings of every beam over each lane's box (split at reading jumps)."""
         lm = self.cfg.lidar
+        # the heading's cosine and sine, once for every beam (carried as columns, so
+        # that they follow the lanes through the splits below)
+        if len(sub):
+            phi = sub.iv("phi")
+            sub.set_iv("tmp_cos", iv.cos(phi))
+            sub.set_iv("tmp_sin", iv.sin(phi))
         for b in self.comp.beams:
             # a lane that cannot read b before its next scan holds "any reading"
             need = np.isin(sub.cols["st"], [k for k, v in self.needed.items() if b in v])
@@ -536,7 +569,7 @@ class _Reach:
             else:
                 keep = None
             x, y, phi = sub.iv("x"), sub.iv("y"), sub.iv("phi")
-            c, s = iv.cos(phi), iv.sin(phi)
+            c, s = sub.iv("tmp_cos"), sub.iv("tmp_sin")
             edges = self.edges.take(sub.cols["cell"])
             scanner, ang = BEAM_ANGLES[b]
             mx, my, _ = self.mounts[scanner]
@@ -551,6 +584,8 @@ class _Reach:
                 sub.cols["b_" + b + suffix] = val
             if keep is not None and len(keep):
                 sub = _Lanes.concat([keep, sub])
+        for k in ("tmp_cos_lo", "tmp_cos_hi", "tmp_sin_lo", "tmp_sin_hi"):
+            sub.cols.pop(k, None)
         return sub
 
     @staticmethod
@@ -614,7 +649,7 @@ class _Reach:
         for st in np.unique(lanes.cols["st"]):
             idx = np.flatnonzero(lanes.cols["st"] == st)
             cur = lanes.take(idx)
-            env = {k: (v.take(idx) if np.ndim(v.lo) else v) for k, v in env_all.items()}
+            env = _take_env(env_all, idx)
             for tr, guard, assigns, beams, target in comp.trans[int(st)]:
                 if not len(cur):
                     break
@@ -631,12 +666,11 @@ class _Reach:
                 stay = g.may_false | may_nan
                 if fire.any():
                     fi = np.flatnonzero(fire)
-                    parts.append(self.fire(cur.take(fi), {k: (v.take(fi) if np.ndim(v.lo) else v)
-                                                          for k, v in env.items()},
+                    parts.append(self.fire(cur.take(fi), _take_env(env, fi),
                                            tr, assigns, beams, target))
                 si = np.flatnonzero(stay)
                 cur = cur.take(si)
-                env = {k: (v.take(si) if np.ndim(v.lo) else v) for k, v in env.items()}
+                env = _take_env(env, si)
                 if len(cur) and not any(cur.cols["b_" + b + "_nan"].any() for b in beams):
                     # the guard failed on present readings: narrow them (a reading is
                     # held until the next scan) and the registers
@@ -719,7 +753,7 @@ class _Reach:
         if keep.all():
             return cur, env
         ki = np.flatnonzero(keep)
-        return cur.take(ki), {k: (v.take(ki) if np.ndim(v.lo) else v) for k, v in env.items()}
+        return cur.take(ki), _take_env(env, ki)
 
     def fire(self, lanes: _Lanes, env: dict[str, Interval], tr: Any,
              assigns: list[tuple[str, Any]], beams: list[str], target: int) -> _Lanes:
@@ -751,7 +785,7 @@ class _Reach:
         env_all = self.env(lanes)
         for st in np.unique(lanes.cols["st"]):
             idx = np.flatnonzero(lanes.cols["st"] == st)
-            env = {k: (v.take(idx) if np.ndim(v.lo) else v) for k, v in env_all.items()}
+            env = _take_env(env_all, idx)
             fs, fz, reads = self.comp.outputs[int(st)]
             cells = lanes.cols["cell"][idx]
             for fn, out in ((fs, speed), (fz, steer)):
@@ -818,6 +852,7 @@ class _Reach:
                 self.park(lanes.take(np.flatnonzero(final)))
                 keep = np.flatnonzero(~final)
                 lanes, speed, steer = lanes.take(keep), speed.take(keep), steer.take(keep)
+            lanes, speed, steer = self.prune(lanes, speed, steer)
             if not len(lanes):
                 break
             if k >= n_steps:
@@ -833,6 +868,24 @@ class _Reach:
                                        for s_ in np.unique(lanes.cols["st"])}))
             k += 1
         return f
+
+    def prune(self, lanes: _Lanes, speed: Interval, steer: Interval
+              ) -> tuple[_Lanes, Interval, Interval]:
+        """Drop the lanes of cells whose verdict this reach can no longer decide: a
+        contact, an error or an invariant failure is possible, or (``stop_mixed``) both a
+        parked and a refused run are."""
+        f = self.facts
+        mixed = self.stop_mixed & f.may_parked & f.may_refused
+        f.stopped |= mixed & ~f.stopped
+        dead = f.may_collide | f.may_error | mixed
+        for bad in f.invariant.values():
+            dead = dead | bad
+        if not dead.any():
+            return lanes, speed, steer
+        keep = np.flatnonzero(~dead[lanes.cols["cell"]])
+        if keep.size == len(lanes):
+            return lanes, speed, steer
+        return lanes.take(keep), speed.take(keep), steer.take(keep)
 
     def contact(self, lanes: _Lanes, x: Interval, y: Interval, phi: Interval) -> None:
         v, f = self.veh, self.facts
