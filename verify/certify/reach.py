@@ -667,7 +667,7 @@ class _Reach:
                 if fire.any():
                     fi = np.flatnonzero(fire)
                     parts.append(self.fire(cur.take(fi), _take_env(env, fi),
-                                           tr, assigns, beams, target))
+                                           tr, guard, assigns, beams, target))
                 si = np.flatnonzero(stay)
                 cur = cur.take(si)
                 env = _take_env(env, si)
@@ -755,14 +755,34 @@ class _Reach:
         ki = np.flatnonzero(keep)
         return cur.take(ki), _take_env(env, ki)
 
-    def fire(self, lanes: _Lanes, env: dict[str, Interval], tr: Any,
+    def fire(self, lanes: _Lanes, env: dict[str, Interval], tr: Any, guard: Any,
              assigns: list[tuple[str, Any]], beams: list[str], target: int) -> _Lanes:
-        """The lanes that fire ``tr`` at this tick: readings present, narrowed, assigned."""
+        """The lanes that fire ``tr`` at this tick: readings present, narrowed, assigned.
+
+        Where an assignment reads an integer-valued input (a laser reading, rounded to
+        1 mm, or the odometer count) that may take a few values, the lane is split into
+        one lane per value first, and the values for which the guard cannot hold are
+        dropped: the registers latched from them are then exact, and a later guard on
+        them (``R >= R_min``) decided per value rather than on a hull of values.
+        """
         for b in beams:
             lanes.cols["b_" + b + "_nan"] = np.zeros(len(lanes), dtype=bool)
-        nar = narrow_guard(tr.guard, True, env,
-                           set(beams) | set(self.comp.regs) | {"heading", "odometer"})
+        names = set(beams) | set(self.comp.regs) | {"heading", "odometer"}
+        nar = narrow_guard(tr.guard, True, env, names)
         lanes, env = self.apply_narrow(lanes, env, nar, beams)
+        read = {n for a in tr.assignments for n in a.expr.names()}
+        split = [n for n in ("odometer", *beams) if n in read]
+        if split and len(lanes):
+            for name in split:
+                lanes, env = self.points(lanes, env, name, beams)
+            g, _ = guard(env)
+            assert isinstance(g, Bool3)
+            ok = np.flatnonzero(np.broadcast_to(g.may_true, (len(lanes),)))
+            if ok.size < len(lanes):
+                lanes, env = lanes.take(ok), _take_env(env, ok)
+            if len(lanes):
+                lanes, env = self.apply_narrow(lanes, env, narrow_guard(tr.guard, True, env,
+                                                                        names), beams)
         env = dict(env)
         cells = lanes.cols["cell"]
         for reg, fn in assigns:
@@ -776,6 +796,30 @@ class _Reach:
             lanes.set_iv("r_" + reg, env[reg])
         lanes.cols["st"] = np.full(len(lanes), target, dtype=np.intp)
         return lanes
+
+    #: most values of an integer input a lane is split into (:meth:`fire`)
+    POINTS = 8
+
+    def points(self, lanes: _Lanes, env: dict[str, Interval], name: str, beams: list[str]
+               ) -> tuple[_Lanes, dict[str, Interval]]:
+        """Lanes where the integer input ``name`` may take 2..POINTS values, split into one
+        lane per value (the input, and for the odometer the distance box, narrowed to
+        it). The values cover the interval, so the lanes still hold every run."""
+        v = env[name]
+        lo, hi = np.broadcast_to(v.lo, (len(lanes),)), np.broadcast_to(v.hi, (len(lanes),))
+        fin = np.isfinite(lo) & np.isfinite(hi) & (lo == np.round(lo)) & (hi == np.round(hi))
+        cnt = np.where(fin, hi - lo + 1.0, 1.0)
+        cut = fin & (cnt > 1.0) & (cnt <= self.POINTS)
+        if not cut.any():
+            return lanes, env
+        reps = np.where(cut, cnt, 1.0).astype(np.intp)
+        idx = np.repeat(np.arange(len(lanes)), reps)
+        j = np.arange(idx.size) - np.repeat(np.cumsum(reps) - reps, reps)
+        lanes, env = lanes.take(idx), _take_env(env, idx)
+        c = cut[idx]
+        val = lo[idx] + j
+        nar = {name: Interval(np.where(c, val, lo[idx]), np.where(c, val, hi[idx]))}
+        return self.apply_narrow(lanes, env, nar, beams)
 
     def outputs(self, lanes: _Lanes) -> tuple[Interval, Interval]:
         """The commands of each lane's state [mm/s, rad] (after the tick)."""
