@@ -1,7 +1,9 @@
 """Benchmark of ``baliza certify`` (issue 11); every ratio is measured in this one run.
 
 1. The 66 x 100 noise-free sweep of the table (``verify.sweep.grid.sweep``, the
-   paper's Fig. 9 grid, ``--workers`` processes): wall time.
+   paper's Fig. 9 grid, ``--workers`` processes): wall time, before the certificate
+   and again after it (the ratio is against the mean of the two: the machine's speed
+   drifts over minutes).
 2. The noise-free certificate of the same domain (``verify.certify.cells.certify``,
    ``--cell`` / ``--min-cell``, every scan phase, start 239..241 mm, ``--workers``
    processes): wall time, the ratio to the sweep (target: <= 20x on 2 cores), the
@@ -111,25 +113,36 @@ def main() -> int:
     n_d = max(2, round(n_d * (d1 - d0) / (d_hi - d_lo)))
     n_p = max(2, round(n_p * (p1 - p0) / (p_hi - p_lo)))
     sweep_s = sweep_c = math.nan
-    if not args.skip_sweep:
-        spec = SweepSpec(args.table, linspace(d0, d1, n_d), linspace(p0, p1, n_p))
+    spec = SweepSpec(args.table, linspace(d0, d1, n_d), linspace(p0, p1, n_p))
+
+    def timed_sweep(when: str) -> tuple[float, float]:
         t0, c0 = time.perf_counter(), cpu()
         sweep(spec, workers=args.workers)
-        sweep_s, sweep_c = time.perf_counter() - t0, cpu() - c0
-        print(f"sweep {args.table}: d {d0:g}..{d1:g} x p {p0:g}..{p1:g} mm, {n_d} x {n_p} "
-              f"cells, noise-free, {args.workers} workers: {sweep_s:.1f} s wall, "
-              f"{sweep_c:.1f} s CPU")
+        s_, c_ = time.perf_counter() - t0, cpu() - c0
+        print(f"sweep {args.table} ({when}): d {d0:g}..{d1:g} x p {p0:g}..{p1:g} mm, {n_d} x "
+              f"{n_p} cells, noise-free, {args.workers} workers: {s_:.1f} s wall, "
+              f"{c_:.1f} s CPU")
+        return s_, c_
+
+    if not args.skip_sweep:
+        sweep_s, sweep_c = timed_sweep("before")
     cspec = CertifySpec(args.table, (d0, d1), (p0, p1), cell=args.cell,
                         min_cell=args.min_cell)
     t0, c0 = time.perf_counter(), cpu()
     result = certify(cspec, table, workers=args.workers)
     cert_s, cert_c = time.perf_counter() - t0, cpu() - c0
+    if not args.skip_sweep:
+        # the machine's speed drifts over a long certificate: the sweep again after it,
+        # and the ratio against the mean of the two
+        after_s, after_c = timed_sweep("after")
+        print(calibration_line(calibration()) + " (after)")
+        sweep_s, sweep_c = (sweep_s + after_s) / 2, (sweep_c + after_c) / 2
     counts = result.counts()
     print(f"certify {args.table}: cell {args.cell:g} mm, min {args.min_cell:g} mm, "
           f"{result.analysed} cells analysed, {args.workers} workers: {cert_s:.1f} s wall, "
           f"{cert_c:.1f} s CPU"
-          + (f" = {cert_s / sweep_s:.1f}x the sweep's wall time, {cert_c / sweep_c:.1f}x its "
-             "CPU time (target <= 20x)" if sweep_s == sweep_s else ""))
+          + (f" = {cert_s / sweep_s:.1f}x the sweeps' mean wall time, {cert_c / sweep_c:.1f}x "
+             "their CPU time (target <= 20x)" if sweep_s == sweep_s else ""))
     print("  " + ", ".join(f"{k} {v}" for k, v in counts.items() if v)
           + f"; decided {100 * result.decided_fraction():.2f} % of the area")
     if args.json_out:

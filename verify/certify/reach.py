@@ -773,8 +773,9 @@ class _Reach:
         read = {n for a in tr.assignments for n in a.expr.names()}
         split = [n for n in ("odometer", *beams) if n in read]
         if split and len(lanes):
+            mult = np.ones(len(lanes), dtype=np.intp)
             for name in split:
-                lanes, env = self.points(lanes, env, name, beams)
+                lanes, env, mult = self.points(lanes, env, name, beams, mult)
             g, _ = guard(env)
             assert isinstance(g, Bool3)
             ok = np.flatnonzero(np.broadcast_to(g.may_true, (len(lanes),)))
@@ -797,21 +798,23 @@ class _Reach:
         lanes.cols["st"] = np.full(len(lanes), target, dtype=np.intp)
         return lanes
 
-    #: most values of an integer input a lane is split into (:meth:`fire`)
+    #: most lanes one firing lane is split into, over all its integer inputs (:meth:`fire`)
     POINTS = 8
 
-    def points(self, lanes: _Lanes, env: dict[str, Interval], name: str, beams: list[str]
-               ) -> tuple[_Lanes, dict[str, Interval]]:
-        """Lanes where the integer input ``name`` may take 2..POINTS values, split into one
-        lane per value (the input, and for the odometer the distance box, narrowed to
-        it). The values cover the interval, so the lanes still hold every run."""
+    def points(self, lanes: _Lanes, env: dict[str, Interval], name: str, beams: list[str],
+               mult: IntArray) -> tuple[_Lanes, dict[str, Interval], IntArray]:
+        """Lanes where the integer input ``name`` may take 2 or more values, split into
+        one lane per value (the input, and for the odometer the distance box, narrowed
+        to it), where the lane's split so far (``mult``) times the values stays within
+        :attr:`POINTS`. The values cover the interval, so the lanes still hold every
+        run. Returns the lanes, their environment and their new ``mult``."""
         v = env[name]
         lo, hi = np.broadcast_to(v.lo, (len(lanes),)), np.broadcast_to(v.hi, (len(lanes),))
         fin = np.isfinite(lo) & np.isfinite(hi) & (lo == np.round(lo)) & (hi == np.round(hi))
         cnt = np.where(fin, hi - lo + 1.0, 1.0)
-        cut = fin & (cnt > 1.0) & (cnt <= self.POINTS)
+        cut = fin & (cnt > 1.0) & (cnt * mult <= self.POINTS)
         if not cut.any():
-            return lanes, env
+            return lanes, env, mult
         reps = np.where(cut, cnt, 1.0).astype(np.intp)
         idx = np.repeat(np.arange(len(lanes)), reps)
         j = np.arange(idx.size) - np.repeat(np.cumsum(reps) - reps, reps)
@@ -819,7 +822,9 @@ class _Reach:
         c = cut[idx]
         val = lo[idx] + j
         nar = {name: Interval(np.where(c, val, lo[idx]), np.where(c, val, hi[idx]))}
-        return self.apply_narrow(lanes, env, nar, beams)
+        # apply_narrow drops no lane here: each value lies inside its lane's interval
+        lanes, env = self.apply_narrow(lanes, env, nar, beams)
+        return lanes, env, (mult * reps)[idx]
 
     def outputs(self, lanes: _Lanes) -> tuple[Interval, Interval]:
         """The commands of each lane's state [mm/s, rad] (after the tick)."""
