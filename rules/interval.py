@@ -65,8 +65,8 @@ def _down(a: Any, ulps: int = 1) -> FloatArray:
 
     ``a - (|a| ulps 2**-52 + ulps 2**-1074)`` in round-to-nearest: the subtrahend is at
     least ``ulps`` spacings, ``a`` minus that many spacings is a float, and rounding is
-    monotone. Four array operations instead of ``nextafter``, which costs about five
-    times as much on large arrays. Where ``a`` is infinite the difference is NaN and
+    monotone. Five array operations instead of ``nextafter``, which costs about five
+    times as much as all of them on large arrays. Where ``a`` is infinite the difference is NaN and
     ``fmin`` keeps ``a``.
     """
     a = np.asarray(a, dtype=float)

@@ -192,7 +192,8 @@ def cmd_certify(args: argparse.Namespace) -> int:
     table = load(args.rules)
     if d is None or p is None:
         dd, pp = default_domain(table)
-        d, p = d or dd, p or pp
+        d = d if d is not None else dd
+        p = p if p is not None else pp
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     spec = CertifySpec(args.rules, d, p, cell=args.cell, min_cell=args.min_cell, start=start,
                        budget=args.budget, witness_runs=args.witness_runs, phases=phases,

@@ -25,7 +25,7 @@ import math
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -37,6 +37,7 @@ from baliza.verify.progress import note
 VERDICTS: tuple[str, ...] = ("parks", "parks-short", "refuses", "safe", "violated", "unknown")
 
 Box = tuple[float, float, float, float]  # d0, d1, p0, p1 [mm]
+T = TypeVar("T")
 
 
 def phase_seconds(m: int, dt: float) -> float:
@@ -295,7 +296,7 @@ def classify(row: dict[str, Any], table: Table) -> tuple[str | None, str, bool]:
         if row["invariant"]:
             what.append("a failure of invariant " + ", ".join(row["invariant"]))
         return None, " and ".join(what) + " not excluded", True
-    if row.get("stopped"):
+    if row["stopped"]:
         return None, "both parked and refused runs possible (followed no further: split)", \
             True
     outcomes = [k for k in ("parked", "refused", "timeout") if row[k]]
@@ -524,9 +525,10 @@ def dask_runner(scheduler: str | None, workers: int, connect_timeout: float = 10
     return run
 
 
-def _chunks(boxes: list[Box], size: int, workers: int) -> list[list[Box]]:
-    per = max(1, min(size, math.ceil(len(boxes) / max(1, workers))))
-    return [boxes[i:i + per] for i in range(0, len(boxes), per)]
+def _chunks(items: list[T], size: int, workers: int) -> list[list[T]]:
+    """``items`` in chunks of at most ``size``, about one per worker."""
+    per = max(1, min(size, math.ceil(len(items) / max(1, workers))))
+    return [items[i:i + per] for i in range(0, len(items), per)]
 
 
 def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
@@ -573,11 +575,9 @@ def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
     witnesses: list[dict[str, Any] | None] = []
     items = [(box, i) for i, (box, _reason) in enumerate(to_try)]
     if items:
-        # a few cells per job, so that the workers share the cells evenly
-        per = max(1, min(16, math.ceil(len(items) / max(1, 4 * workers))))
         note("certify (reference runs)", 0, len(items))
-        for part in run(spec, [items[i:i + per] for i in range(0, len(items), per)],
-                        fn=witness_chunk):
+        # at most 16 cells per job, about 4 jobs per worker: the workers share them evenly
+        for part in run(spec, _chunks(items, 16, 4 * workers), fn=witness_chunk):
             witnesses.extend(part)
             note("certify (reference runs)", len(witnesses), len(items))
     for (box, reason), w in zip(to_try, witnesses, strict=True):

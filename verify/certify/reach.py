@@ -358,6 +358,13 @@ class _Compiled:
             own |= s.outputs["speed"].names() | s.outputs["steer"].names()
             self.reads[s.name] = own & set(self.beams)
         self.succ = {s.name: {tr.target for tr in table.outgoing(s.name)} for s in table.states}
+        # per transition: the integer inputs its assignments read, split per value when
+        # it fires (:meth:`_Reach.fire`): the odometer, then its beams in table order
+        self.split_inputs: dict[str, list[str]] = {}
+        for lst in self.trans.values():
+            for tr, _g, _a, beams, _t in lst:
+                assigned = {n for a in tr.assignments for n in a.expr.names()}
+                self.split_inputs[tr.id] = [n for n in ("odometer", *beams) if n in assigned]
         self.constants = {k: Interval.point(v) for k, v in table.constants.items()}
 
     def within(self, horizon: int) -> dict[str, set[str]]:
@@ -425,16 +432,13 @@ def reach(table: Table, d: Interval, p: Interval, start: Interval,
     comp = _Compiled(table)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         # infinite bounds are part of the arithmetic (a possibly parallel beam)
-        r = _Reach(comp, d, p, start, cfg, lateral, heading)
-        if stop_mixed is not None:
-            r.stop_mixed = np.asarray(stop_mixed, dtype=bool)
-        return r.run()
+        return _Reach(comp, d, p, start, cfg, lateral, heading, stop_mixed).run()
 
 
 class _Reach:
     def __init__(self, comp: _Compiled, d: Interval, p: Interval, start: Interval,
                  cfg: ReachConfig, lateral: Interval | None = None,
-                 heading: Interval | None = None) -> None:
+                 heading: Interval | None = None, stop_mixed: BoolArray | None = None) -> None:
         self.comp, self.cfg = comp, cfg
         c = comp.table.constants
         self.veh = VehicleParams(W=c["W"], L=c["L"], l=c["l"], b=c["b"],
@@ -469,7 +473,8 @@ class _Reach:
         self.needed = comp.beams_needed(self.steps + 1)
         self.horizon_guards = comp.guards_within(self.steps + 1)
         self.trace: list[tuple[int, dict[str, int]]] | None = None
-        self.stop_mixed = np.zeros(n, dtype=bool)
+        self.stop_mixed = (np.zeros(n, dtype=bool) if stop_mixed is None
+                           else np.asarray(stop_mixed, dtype=bool))
 
     # -- lanes -------------------------------------------------------------
     def initial(self) -> _Lanes:
@@ -770,8 +775,7 @@ class _Reach:
         names = set(beams) | set(self.comp.regs) | {"heading", "odometer"}
         nar = narrow_guard(tr.guard, True, env, names)
         lanes, env = self.apply_narrow(lanes, env, nar, beams)
-        read = {n for a in tr.assignments for n in a.expr.names()}
-        split = [n for n in ("odometer", *beams) if n in read]
+        split = self.comp.split_inputs[tr.id]
         if split and len(lanes):
             mult = np.ones(len(lanes), dtype=np.intp)
             for name in split:
@@ -925,7 +929,7 @@ class _Reach:
         parked and a refused run are."""
         f = self.facts
         mixed = self.stop_mixed & f.may_parked & f.may_refused
-        f.stopped |= mixed & ~f.stopped
+        f.stopped |= mixed
         dead = f.may_collide | f.may_error | mixed
         for bad in f.invariant.values():
             dead = dead | bad
