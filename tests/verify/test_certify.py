@@ -239,7 +239,7 @@ def test_narrowing_is_exact_at_a_comparison_and_slack_below_a_sum() -> None:
     """A guard ``R >= R_min`` that held narrows R to ``[R_min, hi]`` exactly (the floats
     are compared as they are); ``odometer - x_gap >= p_min`` narrows ``x_gap`` through
     the subtraction, with a slack for the rounding of the scalar difference."""
-    from baliza.verify.certify.reach import narrow_guard
+    from baliza.rules.interval import narrow_guard
 
     table = load("paper")
     guards = {tr.id: tr.guard for tr in table.transitions}

@@ -37,8 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baliza.rules import interval as iv
-from baliza.rules.expr import Binary, BoolOp, Compare, Expr, Name, Unary
-from baliza.rules.interval import Bool3, Interval, compile_interval
+from baliza.rules.interval import Bool3, Interval, compile_interval, narrow_guard
 from baliza.rules.model import METRICS, Table
 from baliza.sim.protocol import BEAMS
 from baliza.sim.sensors import BEAM_ANGLES, LidarModel, scanner_mounts
@@ -229,82 +228,6 @@ class _Lanes:
             else:
                 out[k] = vs[starts]
         return _Lanes(out)
-
-
-def _narrow(e: Expr, target: Interval, env: dict[str, Interval], names: set[str],
-            out: dict[str, Interval], exact: bool = False) -> None:
-    """Narrow the lane variables ``names`` in ``out`` so that ``e`` can lie in ``target``
-    (backward propagation through ``+ - neg``; other nodes are left alone).
-
-    ``exact``: ``target`` bounds the scalar value of ``e`` itself (``e`` is a side of
-    the comparison, or its negation: no rounding lies between them), so a variable
-    ``e`` is narrowed to ``target`` as it is. Below a ``+`` or ``-`` the scalar sum is
-    rounded, and a slack covers that rounding.
-    """
-    if isinstance(e, Name):
-        if e.id in names:
-            cur = out.get(e.id, env[e.id])
-            t_lo, t_hi = target.lo, target.hi
-            if not exact:
-                t_lo = t_lo - 1e-9 - 1e-12 * np.abs(t_lo)
-                t_hi = t_hi + 1e-9 + 1e-12 * np.abs(t_hi)
-            out[e.id] = Interval(np.asarray(np.maximum(cur.lo, t_lo)),
-                                 np.asarray(np.minimum(cur.hi, t_hi)))
-        return
-    if isinstance(e, Unary) and e.op == "-":
-        _narrow(e.operand, -target, env, names, out, exact)
-        return
-    if isinstance(e, Binary) and e.op in ("+", "-"):
-        fl, fr = compile_interval(e.left), compile_interval(e.right)
-        lv, _ = fl(env)
-        rv, _ = fr(env)
-        assert isinstance(lv, Interval) and isinstance(rv, Interval)
-        if e.op == "+":
-            _narrow(e.left, target - rv, env, names, out)
-            _narrow(e.right, target - lv, env, names, out)
-        else:
-            _narrow(e.left, target + rv, env, names, out)
-            _narrow(e.right, lv - target, env, names, out)
-
-
-def narrow_guard(e: Expr, want: bool, env: dict[str, Interval], names: set[str]
-                 ) -> dict[str, Interval]:
-    """Intervals of the lane variables ``names`` narrowed by ``e`` being ``want``.
-
-    Sound: every float assignment inside ``env`` under which the scalar backend
-    gives ``e == want`` lies inside the result (comparisons are narrowed with a
-    slack that covers the rounding of the scalar arithmetic).
-    """
-    out: dict[str, Interval] = {}
-    if isinstance(e, Unary) and e.op == "not":
-        return narrow_guard(e.operand, not want, env, names)
-    if isinstance(e, BoolOp):
-        if (e.op == "and") == want:  # all of them hold (and/true) or fail (or/false)
-            for v in e.values:
-                sub = narrow_guard(v, want, {**env, **out}, names)
-                out.update(sub)
-        return out
-    if not isinstance(e, Compare) or e.op in ("==", "!="):
-        return out
-    op = e.op if want else {"<": ">=", "<=": ">", ">": "<=", ">=": "<"}[e.op]
-    fl, fr = compile_interval(e.left), compile_interval(e.right)
-    lv, _ = fl(env)
-    rv, _ = fr(env)
-    assert isinstance(lv, Interval) and isinstance(rv, Interval)
-    shape = np.broadcast(lv.lo, rv.lo).shape
-    inf = np.full(shape, np.inf)
-
-    def full(a: Any) -> FloatArray:
-        return np.broadcast_to(np.asarray(a, dtype=float), shape).copy()
-
-    # the scalar backend compares the two sides' floats exactly, and lv/rv enclose them
-    if op in ("<", "<="):   # left <= right
-        _narrow(e.left, Interval(-inf, full(rv.hi)), env, names, out, exact=True)
-        _narrow(e.right, Interval(full(lv.lo), inf), {**env, **out}, names, out, exact=True)
-    else:                   # left >= right
-        _narrow(e.left, Interval(full(rv.lo), inf), env, names, out, exact=True)
-        _narrow(e.right, Interval(-inf, full(lv.hi)), {**env, **out}, names, out, exact=True)
-    return out
 
 
 class _Compiled:
