@@ -99,14 +99,18 @@ def test_stuck_proved_on_paper(paper_report: Report, state: str) -> None:
 def test_nothing_stuck_on_corrected(report_of: Any) -> None:
     """``corrected`` ends its arcs on the odometer, not on raw compass readings: no
     liveness result is violated. ARC1 stays unknown (a warning, which does not
-    decide the exit code): the over-approximation allows an odometer reading at I
-    shorter than the arc, which no trace within the depth reaches."""
+    decide the exit code): it is stuck when the odometer at I lies within the arc
+    length of the end of its declared range (-1e6 mm), which z3 reaches in 6 ticks
+    but whose realisation under max_step (50 mm a tick) takes about 40000 ticks,
+    more than a witness may have; the reason says so."""
     report = report_of("corrected")
     lv = [r for r in report.results if r.kind.startswith("liveness.")]
     assert {r.kind for r in lv} >= {"liveness.stuck", "liveness.final"}
     assert not [r.id for r in lv if r.verdict is Verdict.VIOLATED]
     assert [r.id for r in lv if r.verdict is not Verdict.PROVED] == ["liveness.stuck.ARC1"]
-    assert _result(report, "liveness.stuck.ARC1").severity == "warning"
+    arc1 = _result(report, "liveness.stuck.ARC1")
+    assert arc1.severity == "warning"
+    assert "realised under max_step it takes at least" in arc1.message
     assert all(r.verdict is Verdict.PROVED for r in lv if r.kind == "liveness.final")
     assert report.exit_code == 0
 

@@ -32,6 +32,7 @@ import z3
 from baliza.rules.model import Table
 from baliza.verify.progress import note
 from baliza.verify.results import Location, Result, Verdict
+from baliza.verify.solver.boxes import Box, box_props, never_fire, register_boxes
 from baliza.verify.solver.induction import houdini, k_induction
 from baliza.verify.solver.options import Options, new_solver, timed_check
 from baliza.verify.solver.properties import (
@@ -41,7 +42,12 @@ from baliza.verify.solver.properties import (
     range_prop,
     state_absent_prop,
 )
-from baliza.verify.solver.replay import REACH_REALISE_BUDGET, confirm
+from baliza.verify.solver.replay import (
+    MAX_REALISED,
+    REACH_REALISE_BUDGET,
+    confirm,
+    realisation_ticks,
+)
 from baliza.verify.solver.transition import Config, Encoder, Tick, Unrolling
 
 
@@ -85,6 +91,12 @@ class Analysis:
     #: Target (state or transition) -> depth -> why the reachability round found no
     #: replayed trace to it there although z3 found traces.
     unconfirmed_at: dict[str, dict[int, str]] = field(default_factory=dict)
+    #: the register boxes of :mod:`verify.solver.boxes` (states never entered by the
+    #: interval abstraction are missing), computed by :meth:`run_reachability`
+    boxes: dict[str, Box] = field(default_factory=dict)
+    #: states never entered and transitions that never fire by the boxes: not
+    #: searched for by the bounded model checker
+    never: set[str] = field(default_factory=set)
 
     def __post_init__(self) -> None:
         self.enc = Encoder(self.table, self.options, prefix="", z3ctx=self.z3ctx)
@@ -170,9 +182,13 @@ class Analysis:
             if rows is not None:
                 self.witnesses.append(rows)
                 return Verdict.VIOLATED, rows, ""
-            return Verdict.UNKNOWN, None, (
-                f"z3 found a {k}-tick trace (under abstraction or real arithmetic) "
-                "that the float replay did not confirm")
+            need = realisation_ticks(self.table, ins) if self.options.max_step else k
+            reason = (f"z3 found a {k}-tick trace (under abstraction or real arithmetic) "
+                      "that the float replay did not confirm")
+            if need > MAX_REALISED:
+                reason += (f" (realised under max_step it takes at least {need} ticks, "
+                           f"more than the {MAX_REALISED} a witness may have)")
+            return Verdict.UNKNOWN, None, reason
         if res == z3.unknown:
             # deeper unrollings only get harder: do not spend the budget again
             return Verdict.UNKNOWN, None, f"solver: {why} at depth {k} (deeper depths not tried)"
@@ -204,14 +220,22 @@ class Analysis:
             if s.initial:
                 st.verdict, st.how = Verdict.VIOLATED, "initial state"
         sid, tid = self.enc.sid, self.enc.tid
+        # what the register boxes show never happens is not searched for: the
+        # induction proves it (states never entered are candidates there), or the
+        # result stays open; nothing is concluded from the boxes alone
+        self.boxes = register_boxes(self.table)
+        never = {s.name for s in self.table.states if s.name not in self.boxes}
+        never |= never_fire(self.table, self.boxes)
+        self.never = never
         for k in range(1, self.options.depth + 1):
             note("reachability (BMC depth)", k - 1, self.options.depth)
-            if all(st.verdict is Verdict.VIOLATED for st in self.reach.values()) and \
-                    all(t.id in self.fires for t in self.table.transitions):
+            if all(st.verdict is Verdict.VIOLATED or n in never
+                   for n, st in self.reach.items()) and \
+                    all(t.id in self.fires or t.id in never for t in self.table.transitions):
                 break
             u = self.unroll_to(k)
             self.reached_depth = k
-            tried: set[str] = set()
+            tried: set[str] = set(never)
             # transitions a model fired where the float replay did not: later rounds
             # at this depth ask for traces without them (one refused boundary, such
             # as an equality with an enclosed constant, would otherwise fail every
@@ -315,7 +339,7 @@ class Analysis:
         table_props = [invariant_prop(t, inv) for inv in t.invariants]
         ranges = [range_prop(t, r) for r in t.registers if r.lo is not None or r.hi is not None]
         unreached = [st.prop for st in self.reach.values() if st.verdict is not Verdict.VIOLATED]
-        cands = ranges + table_props + unreached + aux_props(t)
+        cands = ranges + table_props + unreached + aux_props(t) + box_props(t, self.boxes)
         t0 = time.perf_counter()
         proved = houdini(t, self.options, self.z3ctx, cands, self.notes)
         self.timing["induction"] = time.perf_counter() - t0

@@ -59,16 +59,45 @@ def _eval_guards(table: Table, trs: list[Transition], point: dict[str, Any]) -> 
         return None
 
 
+#: Inputs whose range ends :func:`_probe` combines at most (2**this corners).
+CORNER_INPUTS = 5
+
+
 def _probe(table: Table, point: dict[str, Any],
-           ok: Callable[[dict[str, Any]], bool]) -> dict[str, Any] | None:
+           ok: Callable[[dict[str, Any]], bool],
+           trs: list[Transition] | None = None) -> dict[str, Any] | None:
     """``point`` or the first nudged copy of it (one value moved by a relative
-    epsilon; inputs kept in range) on which ``ok`` holds in floats.
+    epsilon; inputs kept in range) on which ``ok`` holds in floats; then, with the
+    registers kept, the inputs that the guards of ``trs`` read at the ends of their
+    ranges (every combination of the first :data:`CORNER_INPUTS` in table order).
 
     z3 likes models on a guard's boundary, where the float evaluation may decide
-    the other way; a nudged point is an equally valid witness."""
+    the other way; a nudged point is an equally valid witness. A model inside the
+    slack of a transcendental function's enclosure is usually still a witness once
+    a reading is pushed to its end (a threshold on one reading holds at an end of
+    its range if anywhere)."""
     if ok(point):
         return point
     doms = {i.name: (i.lo, i.hi) for i in table.inputs}
+    got = _nudged(point, ok, doms)
+    if got is not None or not trs:
+        return got
+    reads = set().union(*(t.guard.names() for t in trs))
+    names = [i.name for i in table.inputs if i.name in reads][:CORNER_INPUTS]
+    for bits in range(2 ** len(names)):
+        ins = dict(point["inputs"])
+        for k, n in enumerate(names):
+            ins[n] = float(doms[n][bits >> k & 1])
+        cand = {**point, "inputs": ins}
+        if ok(cand):
+            return cand
+    return None
+
+
+def _nudged(point: dict[str, Any], ok: Callable[[dict[str, Any]], bool],
+            doms: dict[str, tuple[float, float]]) -> dict[str, Any] | None:
+    """The first copy of ``point`` with one value moved by a relative epsilon on which
+    ``ok`` holds."""
     for eps in (1e-12, 1e-9, 1e-6, 1e-3):
         for group in ("inputs", "registers"):
             for name, v in point[group].items():
@@ -125,7 +154,14 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
     sv = fr.solver
     sv.add(fr.config.state == enc.sid[state], enc.in_domain(x),
            *[z3.Not(x.miss[n]) for n in x.miss])
-    guards = [enc.ctx.bool(t.guard, env) for t in trs]
+    # each guard with the conditions under which the engine evaluates it without
+    # failing (its partial operations defined)
+    guards, defs = [], []
+    for t in trs:
+        n_ob = len(enc.ctx.obligations)
+        guards.append(enc.ctx.bool(t.guard, env))
+        defs.append([z3.Implies(o.when, o.ok) for o in enc.ctx.obligations[n_ob:]])
+    defined = [d for ds in defs for d in ds]
     fr.flush()
     res: list[Result] = []
     last = [t0]
@@ -145,13 +181,15 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
     # liveness of each guard, with priority
     for i, t in enumerate(trs):
         loc = Location.of(t.guard_loc)
-        r, _ = check(guards[i])
+        # a guard that holds only where its evaluation fails never fires either
+        r, _ = check(guards[i], *defs[i])
         if r == z3.unsat:
+            where = " where it is defined" if defs[i] and check(guards[i])[0] == z3.sat else ""
             res.append(Result(f"guard.dead.{t.id}", "guard.dead", Verdict.VIOLATED, loc,
-                              f"transition {t.id}: its guard '{t.guard}' can never hold in "
-                              f"{state} (for any reading in range and any reachable register "
-                              "values): the transition is dead", severity="error",
-                              seconds=tag()))
+                              f"transition {t.id}: its guard '{t.guard}' can never hold"
+                              f"{where} in {state} (for any reading in range and any "
+                              "reachable register values): the transition is dead",
+                              severity="error", seconds=tag()))
             continue
         if r == z3.unknown:
             res.append(Result(f"guard.dead.{t.id}", "guard.dead", Verdict.UNKNOWN, loc,
@@ -181,7 +219,7 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
                                   severity="warning", seconds=tag()))
             elif r == z3.sat and m is not None:
                 pt0 = _point(fr, x, m, state)
-                got = _probe(table, pt0, _both(table, [a, b]))
+                got = _probe(table, pt0, _both(table, [a, b]), [a, b])
                 at = ""
                 if got is None:
                     # the model may sit in the enclosure of a transcendental constant:
@@ -198,7 +236,7 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
                             continue
                         if r == z3.sat and m is not None:
                             pt0 = _point(fr, x, m, state)
-                            got = _probe(table, pt0, _both(table, [a, b]))
+                            got = _probe(table, pt0, _both(table, [a, b]), [a, b])
                 pt = got or pt0
                 if got is not None:
                     res.append(Result(rid, "guard.overlap", Verdict.VIOLATED, loc,
@@ -232,7 +270,16 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
             ev = _eval_guards(table, trs, p)
             return ev is not None and not any(ev)
 
-        got = _probe(table, pt0, none_holds)
+        got = _probe(table, pt0, none_holds, trs)
+        if got is None and defined:
+            # the point may lie where a guard fails (a partial operation, reported by
+            # its own check): ask again for one where every guard is defined
+            r2, m2 = check(*[z3.Not(g) for g in guards], *defined)
+            if r2 == z3.sat and m2 is not None:
+                pt1 = _point(fr, x, m2, state)
+                got = _probe(table, pt1, none_holds, trs)
+                if got is None:
+                    pt0 = pt1
         pt = got or pt0
         if not complete:
             confirmed = got is not None
@@ -282,6 +329,12 @@ def _fires(table: Table, an: Analysis, t: Transition, loc: Location,
     # a coverage fact (severity info/warning): a fifth of the budget per query, not
     # again at the depths where the reachability rounds proved it impossible or
     # found no replayed trace to it, and two models that no replay confirms end it
+    if t.id in an.never:
+        return Result(f"guard.fires.{t.id}", "guard.fires", Verdict.UNKNOWN, loc,
+                      f"transition {t.id}: its guard can hold in the over-approximated "
+                      "domain, but the register boxes show it never fires (its guard is "
+                      "false or fails over its state's box), which z3 did not confirm; "
+                      "not searched for", severity="warning", seconds=tag())
     done = an.unsat_at.get(t.id, set())
     tried = an.unconfirmed_at.get(t.id, {})
     verdict, found, reason = an.find(target, an.options.depth, accept, share=FIRES_SHARE,

@@ -299,8 +299,8 @@ def stuck_results(table: Table, an: Analysis,
         # the search for a trace starts from the corners only: the readings the
         # refinement added free configurations that the lemmas' slack admits, and
         # each one makes every query of the search dearer
-        rows = (_stuck_trace(table, an, st.name, trs, list(corners))
-                if answer in ("stuck", "open") else None)
+        rows, search = (_stuck_trace(table, an, st.name, trs, list(corners))
+                        if answer in ("stuck", "open") else (None, ""))
         if rows is not None:
             out.append(Result(
                 rid, "liveness.stuck", Verdict.VIOLATED, loc,
@@ -309,11 +309,13 @@ def stuck_results(table: Table, an: Analysis,
                 witness={"trace": rows}, seconds=time.perf_counter() - t0,
                 details={"transitions": [t.id for t in trs]}))
             continue
+        # the bounded search's own reason when it found traces it could not replay
+        reached = (f"the bounded search for a trace to one: {search}" if search else
+                   f"no trace within {an.options.depth} ticks reaches one")
         reason = (why if answer == "unknown" else
-                  f"{why}, and no trace within {an.options.depth} ticks reaches a "
-                  "configuration that none frees" if answer == "open" else
+                  f"{why}; {reached}" if answer == "open" else
                   f"z3 finds configurations of {st.name} in the over-approximation where "
-                  f"{what}, but no trace within {an.options.depth} ticks reaches one")
+                  f"{what}; {reached}")
         out.append(Result(rid, "liveness.stuck", Verdict.UNKNOWN, loc,
                           f"{st.name} may be stuck: {reason}", severity="warning",
                           seconds=time.perf_counter() - t0))
@@ -321,9 +323,11 @@ def stuck_results(table: Table, an: Analysis,
 
 
 def _stuck_trace(table: Table, an: Analysis, state: str, trs: Sequence[Transition],
-                 readings: list[dict[str, z3.ExprRef]]) -> list[dict[str, Any]] | None:
+                 readings: list[dict[str, z3.ExprRef]]
+                 ) -> tuple[list[dict[str, Any]] | None, str]:
     """A replayed trace whose last tick starts in ``state`` at registers where no
-    reading in range makes a guard hold (proved again at the replayed floats).
+    reading in range makes a guard hold (proved again at the replayed floats), or
+    ``None`` and why the bounded search found none (``""``: no such trace).
 
     The bounded search asks for a configuration of ``state`` that none of the
     candidate ``readings`` frees; a replayed trace that some reading frees after all
@@ -369,17 +373,18 @@ def _stuck_trace(table: Table, an: Analysis, state: str, trs: Sequence[Transitio
                 readings.append(reading)
         return seen[key]
 
+    reason = ""
     for _ in range(STUCK_PASSES):
         n = len(readings)
         # an unknown here is a warning: a fifth of the budget per query, and two
         # models that no replay confirms end the pass
-        verdict, rows, _ = an.find(target, an.options.depth, accept, share=5,
-                                   realise_budget=REACH_REALISE_BUDGET, unconfirmed=2)
+        verdict, rows, reason = an.find(target, an.options.depth, accept, share=5,
+                                        realise_budget=REACH_REALISE_BUDGET, unconfirmed=2)
         if verdict is Verdict.VIOLATED:
-            return rows
+            return rows, ""
         if len(readings) == n or verdict is None:
             break
-    return None
+    return None, reason
 
 
 def liveness_results(table: Table, an: Analysis,

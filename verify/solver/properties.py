@@ -203,13 +203,22 @@ def _expr_prop(pid: str, loc: Loc, guards: list[Expr], state: str) -> Prop:
 
 
 def _rel_prop(pid: str, loc: Loc, reg: str, expr: Expr, state: str) -> Prop:
+    """``in state: reg == expr``, and ``expr`` defined there: the tick that latched
+    ``reg`` evaluated ``expr`` on the same registers without failing (its divisors
+    were not 0, its square roots' arguments not negative, ...)."""
     def build(enc: Encoder, c: Config, x: Tick, out: Mapping[str, z3.ArithRef]) -> z3.BoolRef:
-        record, enc.ctx._record = enc.ctx._record, False
+        ctx = enc.ctx
+        # the expression's partial operations are collected for this term only, not
+        # reported as obligations of a tick
+        n_ob, record, ctx._record = len(ctx.obligations), ctx._record, True
         try:
-            v = enc.ctx.num(expr, enc.env(c, x))
+            v = ctx.num(expr, enc.env(c, x), when=z3.BoolVal(True, enc.z3ctx))
+            defined = [z3.Implies(o.when, o.ok) for o in ctx.obligations[n_ob:]]
         finally:
-            enc.ctx._record = record
-        return z3.Implies(c.state == enc.sid[state], c.regs[reg] == v)
+            del ctx.obligations[n_ob:]
+            ctx._record = record
+        return z3.Implies(c.state == enc.sid[state],
+                          z3.And(c.regs[reg] == v, *defined, enc.z3ctx))
 
-    return Prop(pid, "aux", loc, f"in {state}: {reg} == {expr}", build, lambda row: None,
-                origin="aux")
+    return Prop(pid, "aux", loc, f"in {state}: {reg} == {expr} (defined)", build,
+                lambda row: None, origin="aux")

@@ -91,6 +91,40 @@ def violates_assumptions(table: Table, options: Options | None,
 MAX_REALISED = 1000
 
 
+def realisation_ticks(table: Table, inputs: Sequence[Mapping[str, float]]) -> int:
+    """A lower bound on the ticks of any realisation of ``inputs`` under every
+    declared ``max_step`` (``len(inputs)`` when none is needed): each jump needs at
+    least its distance over max_step ticks since the reading before it.
+    :func:`realise` may need a few more (its inserted ticks repeat the readings of
+    the other inputs, which restarts their count).
+
+    Examples
+    --------
+    >>> from baliza.rules import load
+    >>> realisation_ticks(load("paper"), [{"odometer": 0.0}, {"odometer": 120.0}])
+    4
+    """
+    limited = [i for i in table.inputs if i.max_step]
+    last: dict[str, tuple[float, int]] = {}
+    pos = 0
+    for x in inputs:
+        need = 0
+        for i in limited:
+            v = x.get(i.name, math.nan)
+            if i.name in last and _present(v, i.lo, i.hi):
+                a, at = last[i.name]
+                gap = math.ceil(_distance(a, float(v), i) / float(i.max_step or math.inf)
+                                * (1 - 1e-12))
+                need = max(need, gap - (pos - at))
+        pos += need
+        for i in limited:
+            v = x.get(i.name, math.nan)
+            if _present(v, i.lo, i.hi):
+                last[i.name] = (float(v), pos)
+        pos += 1
+    return pos
+
+
 def _present(v: Any, lo: float, hi: float) -> bool:
     return isinstance(v, float | int) and math.isfinite(v) and lo <= v <= hi
 
@@ -350,6 +384,60 @@ def repair_partial(table: Table, inputs: Sequence[Mapping[str, float]],
     return cur, j
 
 
+#: Halvings :func:`shrink_jumps` tries for one jump.
+SHRINK_HALVINGS = 40
+
+
+def shrink_jumps(table: Table, inputs: Sequence[Mapping[str, float]],
+                 ok: Callable[[Sequence[Mapping[str, float]]], bool],
+                 more: Callable[[], bool] = lambda: True) -> list[dict[str, float]] | None:
+    """A copy of ``inputs`` whose jumps beyond ``max_step`` are pulled towards the
+    reading before them while ``ok`` (a replay judged as the original was) still
+    holds: in tick order, each jumping reading is moved half-way back, again and
+    again (at most :data:`SHRINK_HALVINGS` times), and the last value that ``ok``
+    took is kept. ``None`` when no jump shrank; ``more()`` false stops early.
+
+    A witness of ``S4.parallel`` in ``corrected`` that z3 found with the odometer at
+    -999999 mm (the end of its range) needs only about -1000 mm to fire the same
+    transitions; its realisation under max_step then takes about 40 ticks instead
+    of 20000.
+
+    Examples
+    --------
+    >>> from baliza.rules import load
+    >>> t = load("paper")
+    >>> x = {"SF1": 20.0, "SF2": 20.0, "SF3": 20.0, "SR1": 20.0, "SR2": 20.0,
+    ...      "SR3": 20.0, "heading": 0.0, "odometer": 0.0}
+    >>> far = [x, {**x, "odometer": 800000.0}]
+    >>> got = shrink_jumps(t, far, lambda seq: seq[-1]["odometer"] >= 1000.0)
+    >>> 1000.0 <= got[-1]["odometer"] < 2000.0
+    True
+    """
+    limited = [i for i in table.inputs if i.max_step]
+    cur = [dict(x) for x in inputs]
+    changed = False
+    for k in range(1, len(cur)):
+        for i in limited:
+            v = cur[k].get(i.name, math.nan)
+            prev = next((float(cur[j][i.name]) for j in range(k - 1, -1, -1)
+                         if _present(cur[j].get(i.name, math.nan), i.lo, i.hi)), None)
+            if prev is None or not _present(v, i.lo, i.hi):
+                continue
+            if _distance(prev, float(v), i) <= float(i.max_step or math.inf):
+                continue
+            frac = 1.0
+            for _ in range(SHRINK_HALVINGS):
+                if not more():
+                    return cur if changed else None
+                frac /= 2
+                trial = [dict(x) for x in cur]
+                trial[k][i.name] = _between(prev, float(v), frac, i)
+                if not ok(trial):
+                    break
+                cur, changed = trial, True
+    return cur if changed else None
+
+
 class _Realiser:
     """Realisations (:func:`realise`) of input sequences that break ``max_step``,
     replayed: the first that ``accept`` takes. Spends at most
@@ -365,6 +453,28 @@ class _Realiser:
     def first(self, inputs: Sequence[Mapping[str, float]]) -> list[dict[str, Any]] | None:
         if not self.on:
             return None
+        hit = self._realised(inputs)
+        if hit is not None or self.left <= len(inputs):
+            return hit
+        # z3 likes the ends of a range: a jump far beyond what a realisation may
+        # insert ticks for, where a much shorter one makes the same transitions fire
+        # (only then: a realisation that fits was replayed above already)
+        if realisation_ticks(self.table, inputs) < min(MAX_REALISED, self.left):
+            return None
+        shorter = self._shrunk(inputs)
+        return None if shorter is None else self._realised(shorter)
+
+    def _shrunk(self, inputs: Sequence[Mapping[str, float]]) -> list[dict[str, float]] | None:
+        def ok(seq: Sequence[Mapping[str, float]]) -> bool:
+            self.left -= len(seq)
+            rows, err = replay(self.table, seq)
+            return self.accept(rows, err, len(seq))
+
+        if not ok(inputs):
+            return None
+        return shrink_jumps(self.table, inputs, ok, lambda: self.left > len(inputs))
+
+    def _realised(self, inputs: Sequence[Mapping[str, float]]) -> list[dict[str, Any]] | None:
         for variant in (0, 1, 2, 3):
             if self.left <= len(inputs):
                 return None
@@ -383,4 +493,4 @@ class _Realiser:
 REALISE_BUDGET = 50_000
 
 #: The budget of the reachability rounds' realisations (they try many models).
-REACH_REALISE_BUDGET = 1_000
+REACH_REALISE_BUDGET = 5_000
