@@ -227,6 +227,9 @@ class Analysis:
         never = {s.name for s in self.table.states if s.name not in self.boxes}
         never |= never_fire(self.table, self.boxes)
         self.never = never
+        for n in sorted(never & set(self.reach)):
+            self.reach[n].how = ("not searched for: the register boxes never enter it, "
+                                 "and the induction did not prove that")
         for k in range(1, self.options.depth + 1):
             note("reachability (BMC depth)", k - 1, self.options.depth)
             if all(st.verdict is Verdict.VIOLATED or n in never
@@ -477,8 +480,8 @@ def results(an: Analysis) -> list[Result]:
                               seconds=st.seconds))
         else:
             out.append(Result(f"reach.{name}", "reach.state", Verdict.UNKNOWN, sloc,
-                              f"state {name}: not reached within {an.reached_depth} ticks and "
-                              f"not proved unreachable ({st.how or 'no witness'})",
+                              f"state {name}: not reached within {an.options.depth} ticks "
+                              f"and not proved unreachable ({st.how or 'no witness'})",
                               severity="warning", seconds=st.seconds))
     for pid, st in an.props.items():
         p = st.prop

@@ -45,10 +45,10 @@ from baliza.verify.solver.transition import Config, Encoder, Tick
 #: Joins of a state's box after which a bound that still grows is widened to infinity.
 WIDEN_AFTER = 6
 
-#: Relative widening of each table constant on both sides: more than the z3
-#: enclosure of a constant defined by a transcendental function
-#: (:data:`verify.solver.lemmas.ENCLOSURE_REL`), so that the boxes also hold for
-#: every value z3 may give it.
+#: Widening of each table constant on both sides, relative to max(1, |value|):
+#: more than the z3 enclosure of a constant defined by a transcendental function
+#: (:data:`verify.solver.lemmas.ENCLOSURE_REL`, on the same scale), so that the
+#: boxes also hold for every value z3 may give it.
 CONST_REL = 1e-8
 
 #: Box candidates handed to the induction at most (the tightest first is not
@@ -160,7 +160,7 @@ def _never_fire(table: Table, boxes: Mapping[str, Box]) -> set[str]:
 def _constants(table: Table) -> dict[str, Interval]:
     consts: dict[str, Interval] = {}
     for k, v in table.constants.items():
-        pad = abs(float(v)) * CONST_REL
+        pad = max(1.0, abs(float(v))) * CONST_REL
         consts[k] = _iv(float(np.nextafter(float(v) - pad, -math.inf)),
                         float(np.nextafter(float(v) + pad, math.inf)))
     return consts

@@ -184,7 +184,7 @@ def _state(table: Table, an: Analysis, state: str, trs: list[Transition],
         # a guard that holds only where its evaluation fails never fires either
         r, _ = check(guards[i], *defs[i])
         if r == z3.unsat:
-            where = " where it is defined" if defs[i] and check(guards[i])[0] == z3.sat else ""
+            where = " where it is defined" if defs[i] and check(guards[i])[0] != z3.unsat else ""
             res.append(Result(f"guard.dead.{t.id}", "guard.dead", Verdict.VIOLATED, loc,
                               f"transition {t.id}: its guard '{t.guard}' can never hold"
                               f"{where} in {state} (for any reading in range and any "
@@ -330,11 +330,18 @@ def _fires(table: Table, an: Analysis, t: Transition, loc: Location,
     # again at the depths where the reachability rounds proved it impossible or
     # found no replayed trace to it, and two models that no replay confirms end it
     if t.id in an.never:
+        known = an.known_witness(lambda rows, err, k: err is None and len(rows) == k
+                                 and rows[-1]["transition"] == t.id)
+        if known is not None:  # the boxes are wrong; a replayed trace decides
+            return Result(f"guard.fires.{t.id}", "guard.fires", Verdict.PROVED, loc,
+                          f"transition {t.id} fires on a replayed {len(known)}-tick trace",
+                          witness={"trace": known}, severity="info", seconds=tag())
         return Result(f"guard.fires.{t.id}", "guard.fires", Verdict.UNKNOWN, loc,
                       f"transition {t.id}: its guard can hold in the over-approximated "
-                      "domain, but the register boxes show it never fires (its guard is "
-                      "false or fails over its state's box), which z3 did not confirm; "
-                      "not searched for", severity="warning", seconds=tag())
+                      "domain; not searched for, because the register boxes show it never "
+                      "fires (its state is never entered, or its guard is false or fails "
+                      "over the state's box), and z3 was not asked to prove that",
+                      severity="warning", seconds=tag())
     done = an.unsat_at.get(t.id, set())
     tried = an.unconfirmed_at.get(t.id, {})
     verdict, found, reason = an.find(target, an.options.depth, accept, share=FIRES_SHARE,

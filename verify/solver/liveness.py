@@ -270,7 +270,8 @@ def stuck_results(table: Table, an: Analysis,
             out.append(Result(
                 rid, "liveness.stuck", Verdict.VIOLATED, loc,
                 f"{st.name} is entered on this replayed trace and every transition out of it "
-                f"({ids}) is dead: {st.name} is never left (stuck)",
+                f"({ids}) is dead: {st.name} is never left (stuck; where a guard holds "
+                "only with an operation the engine cannot evaluate, the run raises there)",
                 witness={"trace": reach.witness} if reach.witness else None,
                 seconds=time.perf_counter() - t0, details={"transitions": [t.id for t in trs]}))
             continue
