@@ -13,13 +13,18 @@
    disagreement is printed and makes the script exit 1.
 
 ``--d A:B`` / ``--p A:B`` restrict both to a part of the domain (the sweep keeps the
-density of the 66 x 100 grid there). Times are wall and CPU (this process and its
+density of the 66 x 100 grid there). ``--laser-abs MM``, ``--laser-rel R``,
+``--compass DEG`` and ``--odometer-rel R`` certify with bounded errors instead (the
+ratio is then the bounded-error ratio against the same noise-free sweep; the
+soundness sample, which runs noise-free reference runs, is skipped: the tests
+sample bounded errors). Times are wall and CPU (this process and its
 workers): on a shared machine the CPU ratio is the one to read.
 
 Run::
 
     .venv/bin/python benchmarks/bench_certify.py [--table paper] [--workers 2]
         [--cell 2.5] [--min-cell 1.25] [--d A:B] [--p A:B] [--sample 200] [--skip-sweep]
+        [--laser-abs MM] [--laser-rel R] [--compass DEG] [--odometer-rel R]
         [--json-out FILE]
 """
 
@@ -105,6 +110,12 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip-sweep", action="store_true")
     ap.add_argument("--json-out", metavar="FILE", help="write the certificate's JSON here")
+    ap.add_argument("--laser-abs", type=float, default=0.0, help="laser error bound [mm]")
+    ap.add_argument("--laser-rel", type=float, default=0.0,
+                    help="laser error bound, relative to the reading")
+    ap.add_argument("--compass", type=float, default=0.0, help="compass error bound [deg]")
+    ap.add_argument("--odometer-rel", type=float, default=0.0,
+                    help="odometer scale error bound (relative)")
     args = ap.parse_args()
     print(calibration_line(calibration()))
     table = load(args.table)
@@ -126,8 +137,11 @@ def main() -> int:
 
     if not args.skip_sweep:
         sweep_s, sweep_c = timed_sweep("before")
+    errors = {"laser_abs": args.laser_abs, "laser_rel": args.laser_rel,
+              "compass": math.radians(args.compass), "odometer_rel": args.odometer_rel}
+    bounded = any(v != 0.0 for v in errors.values())
     cspec = CertifySpec(args.table, (d0, d1), (p0, p1), cell=args.cell,
-                        min_cell=args.min_cell)
+                        min_cell=args.min_cell, **errors)
     t0, c0 = time.perf_counter(), cpu()
     result = certify(cspec, table, workers=args.workers)
     cert_s, cert_c = time.perf_counter() - t0, cpu() - c0
@@ -138,7 +152,10 @@ def main() -> int:
         print(calibration_line(calibration()) + " (after)")
         sweep_s, sweep_c = (sweep_s + after_s) / 2, (sweep_c + after_c) / 2
     counts = result.counts()
-    print(f"certify {args.table}: cell {args.cell:g} mm, min {args.min_cell:g} mm, "
+    what = (f"laser +/-{args.laser_abs:g} mm +/-{100 * args.laser_rel:g} %, compass "
+            f"+/-{args.compass:g} deg, odometer +/-{100 * args.odometer_rel:g} %"
+            if bounded else "noise-free")
+    print(f"certify {args.table} ({what}): cell {args.cell:g} mm, min {args.min_cell:g} mm, "
           f"{result.analysed} cells analysed, {args.workers} workers: {cert_s:.1f} s wall, "
           f"{cert_c:.1f} s CPU"
           + (f" = {cert_s / sweep_s:.1f}x the sweeps' mean wall time, {cert_c / sweep_c:.1f}x "
@@ -150,6 +167,10 @@ def main() -> int:
 
         with open(args.json_out, "w", encoding="utf-8") as fh:
             json.dump(result.to_json(), fh, indent=1)
+    if bounded:
+        print("soundness sample: skipped (its reference runs are noise-free; the tests "
+              "sample bounded errors)")
+        return 0
     runs, bad = sample(result, args.table, args.sample, args.seed)
     print(f"soundness sample: {runs} reference runs in decided cells, {bad} disagree")
     return 1 if bad else 0
