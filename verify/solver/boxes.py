@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 import z3
@@ -148,13 +149,24 @@ def _never_fire(table: Table, boxes: Mapping[str, Box]) -> set[str]:
         if box is None:
             out.add(t.id)
             continue
-        env = {**env0, **inputs, **{r: _iv(*v) for r, v in box.items()}}
         with np.errstate(all="ignore"):
-            g, _ = compile_interval(t.guard)(env)
-            if isinstance(g, Bool3) and not bool(np.any(g.may_true)) and \
-                    bool(np.all(g.may_false)) or _fails(t.guard, env):
+            if _never(t.guard, compile_interval(t.guard), _env(env0, inputs, box)):
                 out.add(t.id)
     return out
+
+
+def _never(guard: Expr, fn: Any, env: Mapping[str, Interval]) -> bool:
+    """``guard`` (compiled: ``fn``) is surely false over ``env`` (a NaN bound, of
+    inf - inf, sets neither flag, so it never counts as false) or surely raises."""
+    g, _ = fn(env)
+    return (isinstance(g, Bool3) and not bool(np.any(g.may_true))
+            and bool(np.all(g.may_false))) or _fails(guard, env)
+
+
+def _env(consts: Mapping[str, Interval], inputs: Mapping[str, Interval],
+         box: Box) -> dict[str, Interval]:
+    """The constants, every reading over its range and the registers over ``box``."""
+    return {**consts, **inputs, **{r: _iv(*v) for r, v in box.items()}}
 
 
 def _constants(table: Table) -> dict[str, Interval]:
@@ -217,16 +229,10 @@ def _boxes(table: Table) -> dict[str, Box]:
     todo = [init]
     while todo:
         src = todo.pop(0)
-        box = boxes[src]
-        env: dict[str, Interval] = {**consts, **inputs,
-                                    **{r: _iv(*box[r]) for r in regs}}
+        env = _env(consts, inputs, boxes[src])
         for t in table.outgoing(src):
             guard, assigns = compiled[t.id]
-            g, _ = guard(env)
-            # skipped only when surely false (a NaN bound, of inf - inf, sets neither
-            # flag) or when its evaluation surely raises
-            if isinstance(g, Bool3) and not bool(np.any(g.may_true)) and \
-                    bool(np.all(g.may_false)) or _fails(t.guard, env):
+            if _never(t.guard, guard, env):
                 continue
             nar = narrow_guard(t.guard, True, env, names)
             fenv = {**env, **nar}
@@ -234,6 +240,7 @@ def _boxes(table: Table) -> dict[str, Box]:
                 continue
             out = {r: _bounds(fenv[r]) for r in regs}
             sides = _compared(t.guard, fenv)
+            assigned = {b.register for b in t.assignments}
             for (reg, fn), a in zip(assigns, t.assignments, strict=True):
                 # in order: each assignment sees those before it (the engine's order)
                 val, _ = fn(fenv)
@@ -241,7 +248,7 @@ def _boxes(table: Table) -> dict[str, Box]:
                 # ``set: {p: odometer - x_gap}`` under ``odometer - x_gap >= p_min``: the
                 # same float, so the comparison bounds it (before any register it reads
                 # is assigned by this transition)
-                if not (a.expr.names() & {b.register for b in t.assignments}):
+                if not a.expr.names() & assigned:
                     for b_lo, b_hi in sides.get(str(a.expr), []):
                         lo, hi = max(lo, b_lo), min(hi, b_hi)
                 out[reg] = (lo, hi)

@@ -323,15 +323,14 @@ def _fires(table: Table, an: Analysis, t: Transition, loc: Location,
     def target(k: int, u: Unrolling) -> z3.BoolRef:
         return u.steps[k - 1].fired == tix
 
-    def accept(rows: list[dict[str, Any]], err: str | None, k: int) -> bool:
-        return err is None and len(rows) == k and rows[-1]["transition"] == t.id
-
     # a coverage fact (severity info/warning): a fifth of the budget per query, not
     # again at the depths where the reachability rounds proved it impossible or
     # found no replayed trace to it, and two models that no replay confirms end it
+    def accept(rows: list[dict[str, Any]], err: str | None, k: int) -> bool:
+        return err is None and len(rows) == k and rows[-1]["transition"] == t.id
+
     if t.id in an.never:
-        known = an.known_witness(lambda rows, err, k: err is None and len(rows) == k
-                                 and rows[-1]["transition"] == t.id)
+        known = an.known_witness(accept)
         if known is not None:  # the boxes are wrong; a replayed trace decides
             return Result(f"guard.fires.{t.id}", "guard.fires", Verdict.PROVED, loc,
                           f"transition {t.id} fires on a replayed {len(known)}-tick trace",
