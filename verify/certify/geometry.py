@@ -118,24 +118,52 @@ def body_corners(x: Interval, y: Interval, c: Interval, s: Interval, W: float, L
     return out
 
 
+@dataclass(frozen=True)
+class BodyBox:
+    """The heading's cosine and sine and the body's bounding box over a pose box [mm]."""
+
+    c: Interval
+    s: Interval
+    x_lo: FloatArray
+    x_hi: FloatArray
+    y_lo: FloatArray
+    y_hi: FloatArray
+
+    def take(self, idx: IntArray) -> BodyBox:
+        """The lanes ``idx``."""
+        return BodyBox(self.c.take(idx), self.s.take(idx), self.x_lo[idx], self.x_hi[idx],
+                       self.y_lo[idx], self.y_hi[idx])
+
+
+def body_box(x: Interval, y: Interval, phi: Interval, W: float, L: float, b: float) -> BodyBox:
+    """The :class:`BodyBox` of the pose boxes (once for every obstacle)."""
+    c, s = iv.cos(phi), iv.sin(phi)
+    corners = body_corners(x, y, c, s, W, L, b)
+    return BodyBox(c, s, np.min([q[0].lo for q in corners], axis=0),
+                   np.max([q[0].hi for q in corners], axis=0),
+                   np.min([q[1].lo for q in corners], axis=0),
+                   np.max([q[1].hi for q in corners], axis=0))
+
+
 def may_touch(x: Interval, y: Interval, phi: Interval, rect: Rect, W: float, L: float,
-              b: float) -> BoolArray:
+              b: float, box: BodyBox | None = None) -> BoolArray:
     """Lanes where the body at some pose of the box may touch ``rect``.
 
     The separating-axis test for two rectangles, each axis decided for the whole
-    box at once: the two axes of the obstacle (the body's bounding box) and the
-    two axes of the body (the obstacle's corners projected on them, with the
-    heading an interval). A lane is clear when one axis separates with
+    box at once: the two axes of the obstacle (the body's bounding box, ``box`` when
+    given, else computed) and the two axes of the body (the obstacle's corners
+    projected on them, with the heading an interval; only for the lanes the first
+    two axes leave open). A lane is clear when one axis separates with
     :data:`MARGIN` to spare.
     """
-    c, s = iv.cos(phi), iv.sin(phi)
-    corners = body_corners(x, y, c, s, W, L, b)
-    bx_lo = np.min([q[0].lo for q in corners], axis=0)
-    bx_hi = np.max([q[0].hi for q in corners], axis=0)
-    by_lo = np.min([q[1].lo for q in corners], axis=0)
-    by_hi = np.max([q[1].hi for q in corners], axis=0)
-    sep = (bx_hi < rect.x0.lo - MARGIN) | (bx_lo > rect.x1.hi + MARGIN)
-    sep |= (by_hi < rect.y0.lo - MARGIN) | (by_lo > rect.y1.hi + MARGIN)
+    bb = box if box is not None else body_box(x, y, phi, W, L, b)
+    sep = (bb.x_hi < rect.x0.lo - MARGIN) | (bb.x_lo > rect.x1.hi + MARGIN)
+    sep |= (bb.y_hi < rect.y0.lo - MARGIN) | (bb.y_lo > rect.y1.hi + MARGIN)
+    out = np.asarray(~sep)
+    idx = np.flatnonzero(out)
+    if not idx.size:
+        return out
+    x, y, c, s, rect = x.take(idx), y.take(idx), bb.c.take(idx), bb.s.take(idx), rect.take(idx)
     pu_lo = pu_hi = pv_lo = pv_hi = None
     for cx in (rect.x0, rect.x1):
         for cy in (rect.y0, rect.y1):
@@ -147,9 +175,10 @@ def may_touch(x: Interval, y: Interval, phi: Interval, rect: Rect, W: float, L: 
             pv_lo = pv.lo if pv_lo is None else np.minimum(pv_lo, pv.lo)
             pv_hi = pv.hi if pv_hi is None else np.maximum(pv_hi, pv.hi)
     assert pu_lo is not None and pu_hi is not None and pv_lo is not None and pv_hi is not None
-    sep |= (pu_hi < -b - MARGIN) | (pu_lo > L - b + MARGIN)
-    sep |= (pv_hi < -W / 2 - MARGIN) | (pv_lo > W / 2 + MARGIN)
-    return np.asarray(~sep)
+    sep2 = (pu_hi < -b - MARGIN) | (pu_lo > L - b + MARGIN)
+    sep2 |= (pv_hi < -W / 2 - MARGIN) | (pv_lo > W / 2 + MARGIN)
+    out[idx] = ~sep2
+    return out
 
 
 def _edge_range(ox: Interval, oy: Interval, ux: Interval, uy: Interval, const: Interval,

@@ -70,7 +70,12 @@ class ReachConfig:
         Lanes alive at once beyond which the reach gives up (the cells then unknown).
     per_group : int
         Lanes kept per cell, scan phase and state after each tick: more are joined
-        (hull, registers included) with the lanes of the nearest registers (0: never).
+        (hull, registers included) with the lanes of the nearest registers and pose
+        (0: never).
+    per_pose : int
+        Lanes kept per cell, scan phase, state and set of live registers (those that
+        differ in pose only: they entered the state at different ticks); more are
+        joined with the lanes of the nearest pose (0: never).
     slices : int
         At a scan, a lane on which a guard that reads a beam is undecided is cut into
         this many lanes along x, so that a reading (and the guard it decides) is
@@ -93,7 +98,8 @@ class ReachConfig:
     kerb_gap: float = 50.0
     kerb_depth: float = 150.0
     max_lanes: int = 400_000
-    per_group: int = 12
+    per_group: int = 48
+    per_pose: int = 12
     slices: int = 6
     lidar: LidarModel = field(default_factory=LidarModel)
     laser_abs: float = 0.0
@@ -183,37 +189,57 @@ class _Lanes:
         keys = parts[0].cols.keys()
         return _Lanes({k: np.concatenate([p.cols[k] for p in parts]) for k in keys})
 
-    def merge(self, per_group: int = 0) -> _Lanes:
-        """Join the lanes of equal cell, phase, state and registers: the hull of their
-        poses and readings (lanes that latched different values stay apart).
+    def merge(self, per_group: int = 0, live: BoolArray | None = None,
+              regs_order: list[str] | None = None, per_pose: int = 0) -> _Lanes:
+        """Join lanes that hold runs of the same cell, phase and state where their hull
+        loses (almost) nothing.
 
-        With ``per_group > 0``, a (cell, phase, state) group left with more lanes than
-        that is joined further into ``per_group`` lanes, each the hull (registers
-        included) of lanes adjacent in the order of their registers: the lanes that
-        latched nearly the same values are joined first.
+        Two lanes are joined when their live registers, y, heading and odometer
+        distance boxes are equal and their x boxes touch: the hull is then their union
+        (the slices of one lane along x, :meth:`_Reach.slice`, join again). Lanes that
+        latched different values, or entered the state at different ticks (a different
+        pose), stay apart. ``live`` (states x registers of ``regs_order``) says which
+        registers a state may still read: the others do not keep lanes apart (their
+        hull is kept, never read again).
+
+        Two caps bound the lanes: with ``per_pose > 0``, the lanes of one (cell, phase,
+        state) and one set of live registers are joined into at most ``per_pose``
+        lanes; with ``per_group > 0``, the lanes of a (cell, phase, state) into at most
+        ``per_group``. Each joined lane is the hull (registers included) of lanes
+        adjacent in the order of their live registers, then of their pose (y first):
+        the lanes that latched nearly the same values, or entered the state at nearby
+        ticks, are joined first. Every join is a hull, so the lanes still hold every
+        run.
         """
         c = self.cols
-        key = (c["cell"].astype(np.int64) * 64 + c["ph"]) * 256 + c["st"]
-        regs = [c[k] for k in sorted(c) if k.startswith("r_")]
-        order = np.lexsort([*regs[::-1], key])
+        st = c["st"]
+        key = (c["cell"].astype(np.int64) * 64 + c["ph"]) * 256 + st
+        names = regs_order if regs_order is not None else sorted(
+            k[2:-3] for k in c if k.startswith("r_") and k.endswith("_lo"))
+        regs: list[NDArray[Any]] = []
+        for j, reg in enumerate(names):
+            for side in ("_lo", "_hi"):
+                col = c["r_" + reg + side]
+                regs.append(col if live is None else np.where(live[st, j], col, 0.0))
+        pose = [c[k] for k in ("y_lo", "y_hi", "phi_lo", "phi_hi", "s_lo", "s_hi")]
+        order = np.lexsort([c["x_lo"], *pose[::-1], *regs[::-1], key])
         ks = key[order]
-        change = ks[1:] != ks[:-1]
-        for r in regs:
-            rs = r[order]
-            change |= rs[1:] != rs[:-1]
-        starts = np.flatnonzero(np.r_[True, change])
-        if per_group > 0 and starts.size > per_group:
-            # rank of each distinct register set within its group -> bucket
-            gk = ks[starts]
-            gstart = np.flatnonzero(np.r_[True, gk[1:] != gk[:-1]])
-            gsize = np.diff(np.r_[gstart, gk.size])
-            big = gsize > per_group
-            if big.any():
-                gid = np.repeat(np.arange(gstart.size), gsize)
-                rank = np.arange(gk.size) - gstart[gid]
-                bucket = np.where(big[gid], rank * per_group // gsize[gid], rank)
-                keep = np.r_[True, (gid[1:] != gid[:-1]) | (bucket[1:] != bucket[:-1])]
-                starts = starts[keep]
+        new_key = np.r_[True, ks[1:] != ks[:-1]]
+        new_regs = new_key.copy()
+        for col in regs:
+            cs = col[order]
+            new_regs[1:] |= cs[1:] != cs[:-1]
+        new = new_regs.copy()
+        for col in pose:
+            cs = col[order]
+            new[1:] |= cs[1:] != cs[:-1]
+        xl, xh = c["x_lo"][order], c["x_hi"][order]
+        new[1:] |= xl[1:] > xh[:-1] + 1e-6
+        starts = np.flatnonzero(new)
+        if per_pose > 0:
+            starts = _cap(starts, new_regs[starts], per_pose)
+        if per_group > 0:
+            starts = _cap(starts, new_key[starts], per_group)
         if starts.size == ks.size:
             return self
         out: dict[str, NDArray[Any]] = {}
@@ -269,17 +295,20 @@ class _Compiled:
         self.invariants = [(i.id, compile_interval(i.expr), i.expr.names() & set(self.beams),
                             None if i.states is None else [self.code[x] for x in i.states])
                            for i in table.invariants]
-        # beams a lane in each state may read before the next scan (at most one
-        # transition per tick): those of the states within `horizon` transitions
-        self.reads: dict[str, set[str]] = {}
+        # the beams a lane in each state reads: its transitions' guards and
+        # assignments, its outputs and the invariants that hold in it
+        self.use = np.zeros((len(self.states), len(self.beams)), dtype=bool)
         for s in table.states:
-            own: set[str] = set()
+            own: set[str] = s.outputs["speed"].names() | s.outputs["steer"].names()
             for tr in table.outgoing(s.name):
                 own |= tr.guard.names()
                 for a in tr.assignments:
                     own |= a.expr.names()
-            own |= s.outputs["speed"].names() | s.outputs["steer"].names()
-            self.reads[s.name] = own & set(self.beams)
+            for inv in table.invariants:
+                if inv.states is None or s.name in inv.states:
+                    own |= inv.expr.names()
+            for j, b in enumerate(self.beams):
+                self.use[self.code[s.name], j] = b in own
         self.succ = {s.name: {tr.target for tr in table.outgoing(s.name)} for s in table.states}
         # per transition: the integer inputs its assignments read, split per value when
         # it fires (:meth:`_Reach.fire`): the odometer, then its beams in table order
@@ -289,34 +318,65 @@ class _Compiled:
                 assigned = {n for a in tr.assignments for n in a.expr.names()}
                 self.split_inputs[tr.id] = [n for n in ("odometer", *beams) if n in assigned]
         self.constants = {k: Interval.point(v) for k, v in table.constants.items()}
+        self.live = self._live_registers()
 
-    def within(self, horizon: int) -> dict[str, set[str]]:
-        """Per state: the states within ``horizon`` transitions (itself included)."""
-        out: dict[str, set[str]] = {}
-        for name in self.states:
-            seen, frontier = {name}, {name}
-            for _ in range(horizon):
-                frontier = {t for f in frontier for t in self.succ[f]} - seen
-                seen |= frontier
-            out[name] = seen
+    def _live_registers(self) -> BoolArray:
+        """Per state code and register (of :attr:`regs`): may the register's value in
+        that state still be read, by a guard, an assignment, an output or an invariant
+        of a state reached before the register is assigned again?
+
+        Assignments run in order, each seeing the values assigned before it
+        (:mod:`fsm.engine`): a register an assignment reads after an earlier one of
+        the same transition wrote it is not read from the state. The answer may only
+        err towards "live" (that keeps lanes apart; "dead" lets them join).
+        """
+        table, regs = self.table, set(self.regs)
+        live: dict[str, set[str]] = {}
+        for s in table.states:
+            r = s.outputs["speed"].names() | s.outputs["steer"].names()
+            for inv in table.invariants:
+                if inv.states is None or s.name in inv.states:
+                    r |= inv.expr.names()
+            for tr in table.outgoing(s.name):
+                r |= tr.guard.names()
+                written: set[str] = set()
+                for a in tr.assignments:
+                    r |= a.expr.names() - written
+                    written.add(a.register)
+            live[s.name] = r & regs
+        changed = True
+        while changed:
+            changed = False
+            for s in table.states:
+                for tr in table.outgoing(s.name):
+                    need = live[tr.target] - {a.register for a in tr.assignments}
+                    if not need <= live[s.name]:
+                        live[s.name] |= need
+                        changed = True
+        out = np.zeros((len(self.states), len(self.regs)), dtype=bool)
+        for name, names in live.items():
+            for reg in names:
+                out[self.code[name], self.regs.index(reg)] = True
         return out
 
-    def guards_within(self, horizon: int) -> dict[int, list[tuple[Any, list[str]]]]:
-        """Per state code: the compiled guards that read a beam, of the states within
-        ``horizon`` transitions, with the beams each reads (in table order)."""
-        near = self.within(horizon)
-        out: dict[int, list[tuple[Any, list[str]]]] = {}
-        for name in self.states:
-            out[self.code[name]] = [(guard, beams)
-                                    for s in self.states if s in near[name]
-                                    for _tr, guard, _a, beams, _t in self.trans[self.code[s]]
-                                    if beams]
-        return out
+    def beam_guards(self, st: int) -> list[tuple[Any, list[str]]]:
+        """The compiled guards of state code ``st`` that read a beam, with its beams."""
+        return [(guard, beams) for _tr, guard, _a, beams, _t in self.trans[st] if beams]
 
-    def beams_needed(self, horizon: int) -> dict[int, set[str]]:
-        """Per state code: the beams read within ``horizon`` transitions."""
-        return {self.code[name]: set().union(*(self.reads[x] for x in near))
-                for name, near in self.within(horizon).items()}
+
+def _cap(starts: IntArray, first: BoolArray, cap: int) -> IntArray:
+    """Join runs of consecutive segments (starting at ``starts``) so that each sub-group
+    (a new one where ``first``) has at most ``cap`` segments: returns the new starts."""
+    gstart = np.flatnonzero(first)
+    gsize = np.diff(np.r_[gstart, starts.size])
+    big = gsize > cap
+    if not big.any():
+        return starts
+    gid = np.repeat(np.arange(gstart.size), gsize)
+    rank = np.arange(starts.size) - gstart[gid]
+    bucket = np.where(big[gid], rank * cap // gsize[gid], rank)
+    keep = np.r_[True, (gid[1:] != gid[:-1]) | (bucket[1:] != bucket[:-1])]
+    return np.asarray(starts[keep])
 
 
 def _take_env(env: dict[str, Interval], idx: IntArray) -> dict[str, Interval]:
@@ -393,8 +453,7 @@ class _Reach:
         self.row_y = -(Interval.point(v.W) + d)
         self.mounts = scanner_mounts(v)
         self.steps = cfg.scan_steps
-        self.needed = comp.beams_needed(self.steps + 1)
-        self.horizon_guards = comp.guards_within(self.steps + 1)
+        self.fold_at = max(cfg.phases, default=0)
         self.trace: list[tuple[int, dict[str, int]]] | None = None
         self.stop_mixed = (np.zeros(n, dtype=bool) if stop_mixed is None
                            else np.asarray(stop_mixed, dtype=bool))
@@ -422,24 +481,38 @@ class _Reach:
             lanes.set_iv("b_" + b, Interval.point(np.full(m, np.nan)))
             cols["b_" + b + "_nan"] = np.ones(m, dtype=bool)
             cols["b_" + b + "_val"] = np.zeros(m, dtype=bool)
+            cols["b_" + b + "_pend"] = np.zeros(m, dtype=bool)
+        if comp.beams:
+            for q in ("x", "y", "phi"):
+                lanes.set_iv("sc_" + q, lanes.iv(q))
         return self.scan(lanes, np.asarray(ph == 0))
 
     def scan(self, lanes: _Lanes, mask: BoolArray) -> _Lanes:
-        """Fresh laser readings for the lanes in ``mask`` (their scan is due); a lane
-        whose reading may jump (a beam at an obstacle's corner) is split, one lane
-        per disjoint candidate reading.
+        """A laser scan for the lanes in ``mask`` (their scan is due).
 
-        The readings are enclosed over each lane's box first. A lane for which some
-        guard within the scan horizon that reads a beam is then undecided is cut
-        into ``cfg.slices`` lanes along x and read again, so that the reading (and
-        the guard it decides) is enclosed over a finer box. Slicing only sharpens
-        the enclosure: each slice holds a part of the box and the slices cover it.
+        Every beam's new reading is *pending*: the lane keeps the box of its pose at
+        the scan (``sc_x``, ``sc_y``, ``sc_phi``), and a reading is enclosed from that
+        box when the lane's state first reads the beam before the next scan
+        (:meth:`materialise`): now for the beams of the lane's own state, later for a
+        state it enters. A lane whose reading may jump (a beam at an obstacle's
+        corner) is split, one lane per disjoint candidate reading.
+
+        The readings the lane's state reads now are enclosed over each lane's box
+        first. A lane for which a guard of its state that reads a beam is then
+        undecided is cut into ``cfg.slices`` lanes along x and read again, so that
+        the reading (and the guard it decides) is enclosed over a finer box. Slicing
+        only sharpens the enclosure: each slice holds a part of the box and the
+        slices cover it.
         """
         if not mask.any() or not self.comp.beams:
             return lanes
         idx = np.flatnonzero(mask)
         rest = lanes.take(np.flatnonzero(~mask))
         sub = lanes.take(idx)
+        for q in ("x", "y", "phi"):
+            sub.set_iv("sc_" + q, sub.iv(q))
+        for b in self.comp.beams:
+            sub.cols["b_" + b + "_pend"] = np.ones(len(sub), dtype=bool)
         sub.cols["origin"] = np.arange(len(sub))
         read = self.read(sub.take(np.arange(len(sub))))
         if self.cfg.slices > 1 and len(read):
@@ -447,22 +520,30 @@ class _Reach:
             coarse = np.zeros(len(sub), dtype=bool)
             coarse[read.cols["origin"][self.undecided(read)]] = True
             if coarse.any():
-                fine = self.read(self.slice(sub.take(np.flatnonzero(coarse)), "x",
-                                            self.cfg.slices))
+                fine = self.slice(sub.take(np.flatnonzero(coarse)), "x", self.cfg.slices)
+                fine.set_iv("sc_x", fine.iv("x"))
                 read = _Lanes.concat([read.take(np.flatnonzero(~coarse[read.cols["origin"]])),
-                                      fine])
+                                      self.read(fine)])
         del read.cols["origin"]
         return _Lanes.concat([rest, read]) if len(rest) else read
 
+    def materialise(self, lanes: _Lanes) -> _Lanes:
+        """Enclose the pending readings that the lanes' states read (from the pose box
+        at the scan); lanes may split at reading jumps. Readings of a scan are held
+        until the next one, so a reading enclosed late is the same reading."""
+        if not self.comp.beams or not len(lanes):
+            return lanes
+        return self.read(lanes)
+
     def undecided(self, lanes: _Lanes) -> BoolArray:
-        """Lanes where a guard of a state within the scan horizon that reads a beam
-        is undecided (may hold and may fail, or its reading may be missing)."""
+        """Lanes where a guard of their state that reads a beam is undecided (may hold
+        and may fail, or its reading may be missing)."""
         out = np.zeros(len(lanes), dtype=bool)
         env_all = self.env(lanes)
         for st in np.unique(lanes.cols["st"]):
             idx = np.flatnonzero(lanes.cols["st"] == st)
             env = _take_env(env_all, idx)
-            for guard, beams in self.horizon_guards[int(st)]:
+            for guard, beams in self.comp.beam_guards(int(st)):
                 g, _ = guard(env)
                 assert isinstance(g, Bool3)
                 bad = g.may_true & g.may_false
@@ -473,30 +554,31 @@ class _Reach:
         return out
 
     def read(self, sub: _Lanes) -> _Lanes:
-        """The readings of every beam over each lane's box (split at reading jumps)."""
+        """The pending readings of the beams that each lane's state reads, enclosed over
+        the lane's pose box at the scan (split at reading jumps); the others stay."""
         lm = self.cfg.lidar
+        use = self.comp.use[sub.cols["st"]]
+        todo = np.zeros(len(sub), dtype=bool)
+        for j, b in enumerate(self.comp.beams):
+            todo |= sub.cols["b_" + b + "_pend"] & use[:, j]
+        if not todo.any():
+            return sub
+        if not todo.all():
+            return _Lanes.concat([sub.take(np.flatnonzero(~todo)),
+                                  self.read(sub.take(np.flatnonzero(todo)))])
         # the heading's cosine and sine, once for every beam (carried as columns, so
         # that they follow the lanes through the splits below)
-        if len(sub):
-            phi = sub.iv("phi")
-            sub.set_iv("tmp_cos", iv.cos(phi))
-            sub.set_iv("tmp_sin", iv.sin(phi))
-        for b in self.comp.beams:
-            # a lane that cannot read b before its next scan holds "any reading"
-            need = np.isin(sub.cols["st"], [k for k, v in self.needed.items() if b in v])
-            if not need.all():
-                idle = ~need
-                sub.cols["b_" + b + "_lo"][idle] = lm.range_min
-                sub.cols["b_" + b + "_hi"][idle] = lm.range_max
-                sub.cols["b_" + b + "_nan"][idle] = True
-                sub.cols["b_" + b + "_val"][idle] = True
-                if not need.any():
-                    continue
-                keep = sub.take(np.flatnonzero(idle))
+        phi = sub.iv("sc_phi")
+        sub.set_iv("tmp_cos", iv.cos(phi))
+        sub.set_iv("tmp_sin", iv.sin(phi))
+        for j, b in enumerate(self.comp.beams):
+            need = sub.cols["b_" + b + "_pend"] & self.comp.use[sub.cols["st"], j]
+            if not need.any():
+                continue
+            keep = None if need.all() else sub.take(np.flatnonzero(~need))
+            if keep is not None:
                 sub = sub.take(np.flatnonzero(need))
-            else:
-                keep = None
-            x, y, phi = sub.iv("x"), sub.iv("y"), sub.iv("phi")
+            x, y, phi = sub.iv("sc_x"), sub.iv("sc_y"), sub.iv("sc_phi")
             c, s = sub.iv("tmp_cos"), sub.iv("tmp_sin")
             edges = self.edges.take(sub.cols["cell"])
             scanner, ang = BEAM_ANGLES[b]
@@ -510,6 +592,7 @@ class _Reach:
             for suffix, val in (("_lo", rd.lo), ("_hi", rd.hi), ("_nan", rd.may_nan),
                                 ("_val", rd.may_val)):
                 sub.cols["b_" + b + suffix] = val
+            sub.cols["b_" + b + "_pend"] = np.zeros(len(sub), dtype=bool)
             if keep is not None and len(keep):
                 sub = _Lanes.concat([keep, sub])
         for k in ("tmp_cos_lo", "tmp_cos_hi", "tmp_sin_lo", "tmp_sin_hi"):
@@ -572,6 +655,7 @@ class _Reach:
     def tick(self, lanes: _Lanes) -> tuple[_Lanes, Interval, Interval]:
         """Fire the transitions; returns the successor lanes and their commands."""
         comp, f = self.comp, self.facts
+        lanes = self.materialise(lanes)
         env_all = self.env(lanes)
         parts: list[_Lanes] = []
         for st in np.unique(lanes.cols["st"]):
@@ -610,7 +694,10 @@ class _Reach:
         if not parts:
             none = Interval.point(np.zeros(0))
             return lanes.take(np.zeros(0, dtype=np.intp)), none, none
-        out = _Lanes.concat(parts).merge(self.cfg.per_group)
+        out = _Lanes.concat(parts).merge(self.cfg.per_group, comp.live, comp.regs,
+                                         self.cfg.per_pose)
+        # the states entered read their outputs' and invariants' beams now
+        out = self.materialise(out)
         speed, steer = self.outputs(out)
         self.invariants(out, speed, steer)
         return out, speed, steer
@@ -756,8 +843,9 @@ class _Reach:
     def outputs(self, lanes: _Lanes) -> tuple[Interval, Interval]:
         """The commands of each lane's state [mm/s, rad] (after the tick)."""
         n = len(lanes)
-        speed = Interval.point(np.zeros(n))
-        steer = Interval.point(np.zeros(n))
+        # two arrays each (Interval.point would share one: lo written, then overwritten)
+        speed = Interval(np.zeros(n), np.zeros(n))
+        steer = Interval(np.zeros(n), np.zeros(n))
         env_all = self.env(lanes)
         for st in np.unique(lanes.cols["st"]):
             idx = np.flatnonzero(lanes.cols["st"] == st)
@@ -869,6 +957,7 @@ class _Reach:
         # the body lies within reach of the rear axle: only lanes that near an obstacle
         # go through the separating-axis test
         reach_r = math.hypot(max(v.L - v.b, v.b), v.W / 2) + 1.0
+        box: geo.BodyBox | None = None
         for o in OBSTACLES:
             r = self.obst[o]
             dx = np.maximum(0.0, np.maximum(r.x0.lo[cells] - x.hi, x.lo - r.x1.hi[cells]))
@@ -876,8 +965,10 @@ class _Reach:
             near = np.flatnonzero(dx * dx + dy * dy <= reach_r * reach_r)
             if not near.size:
                 continue
+            if box is None:
+                box = geo.body_box(x, y, phi, v.W, v.L, v.b)
             hit = geo.may_touch(x.take(near), y.take(near), phi.take(near),
-                                r.take(cells[near]), v.W, v.L, v.b)
+                                r.take(cells[near]), v.W, v.L, v.b, box.take(near))
             f.may_collide[cells[near][hit]] = True
             f.contact[o][cells[near][hit]] = True
 
@@ -906,6 +997,11 @@ class _Reach:
         ph = lanes.cols["ph"]
         due = (step >= ph) & ((step - ph) % self.steps == 0)
         lanes = self.scan(lanes, np.asarray(due))
+        if step == self.fold_at:
+            # every phase has had its first scan: phases that differ by a multiple of
+            # the scan period scan at the same steps from now on, and their lanes join
+            # (phase 0 and phase `scan_steps` differed only by the scan at t = 0)
+            lanes.cols["ph"] = lanes.cols["ph"] % self.steps
         # the end of the road: x > x_end ends the run "refused"
         past_may = lanes.cols["x_hi"] > self.x_end
         if past_may.any():
