@@ -7,7 +7,8 @@
 2. The noise-free certificate of the same domain (``verify.certify.cells.certify``,
    ``--cell`` / ``--min-cell``, every scan phase, start 239..241 mm, ``--workers``
    processes): wall time, the ratio to the sweep (target: <= 20x on 2 cores), the
-   area decided, the cells per verdict.
+   area decided, the cells per verdict, and the certified edges against the
+   verifier's p*(d) (``verify.certify.report.tightness``).
 3. Soundness sample: ``--sample`` reference runs (seeded random d, p, start and scan
    phase) inside decided cells, each checked against its cell's verdict; every
    disagreement is printed and makes the script exit 1.
@@ -41,6 +42,7 @@ from calibrate import calibration, calibration_line
 
 from baliza.rules import load
 from baliza.verify.certify.cells import CertifyResult, CertifySpec, certify, phase_seconds
+from baliza.verify.certify.report import tightness, tightness_text
 from baliza.verify.closedloop.world import Scenario, simulate
 from baliza.verify.sweep.grid import SweepSpec, default_ranges, linspace, sweep
 
@@ -162,6 +164,7 @@ def main() -> int:
              "their CPU time (target <= 20x)" if sweep_s == sweep_s else ""))
     print("  " + ", ".join(f"{k} {v}" for k, v in counts.items() if v)
           + f"; decided {100 * result.decided_fraction():.2f} % of the area")
+    print("  " + tightness_text(tightness(result, table)))
     if args.json_out:
         import json
 

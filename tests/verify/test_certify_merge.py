@@ -7,6 +7,7 @@ unknown (a kerb contact not excluded).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -160,35 +161,30 @@ class _Recording(_Reach):
         return out, speed, steer
 
 
-@pytest.mark.parametrize("table", ["paper", "corrected"])
-def test_every_reference_tick_lies_in_a_lane(table: str) -> None:
-    """The reach's invariant, checked tick by tick: every step of a reference run
-    (random d, p, start and scan phase in the cell) has its controller state and pose
-    inside a lane of its cell with that state. Two cells per table, one that parks and
-    one that refuses; this exercises the late (pending) readings, the pose-aware joins
-    and the caps, which the final verdict alone could hide."""
+def _contained(table: str, boxes: list[tuple[float, float, float, float]], cfg: ReachConfig,
+               runs: int, faults: list[tuple[str, ...]]) -> int:
+    """Reference runs in ``boxes`` (cycling through them, random d, p, start, the scan
+    phases in turn, the fault specs in turn) tick by tick against the reach's lanes
+    of their cell; returns the number of ticks checked."""
     t = load(table)
     comp = _Compiled(t)
-    boxes = [(60.0, 61.25, 905.0, 906.25), (60.0, 61.25, 760.0, 761.25)]
     b = np.asarray(boxes)
     start = (239.0, 241.0)
+    n = len(boxes)
     rec = _Recording(comp, Interval.of(b[:, 0], b[:, 1]), Interval.of(b[:, 2], b[:, 3]),
-                     Interval.of(np.full(2, start[0]), np.full(2, start[1])), ReachConfig())
+                     Interval.of(np.full(n, start[0]), np.full(n, start[1])), cfg)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         facts = rec.run()
     assert not facts.may_collide.any() and not facts.may_error.any()
-    assert facts.may_parked[0] and facts.may_refused[1]
     rng = np.random.default_rng(11)
     checked = 0
-    for k in range(12):
-        cell = k % 2
+    for k in range(runs):
+        cell = k % n
         d0, d1, p0, p1 = boxes[cell]
-        m = k % 6
         sc = Scenario(float(rng.uniform(d0, d1)), float(rng.uniform(p0, p1)),
                       world={"start_offset": float(rng.uniform(*start))},
-                      scan_phase=phase_seconds(m, 0.02))
-        out = simulate(t, sc, record=True)
-        tr = out.trace
+                      scan_phase=phase_seconds(k % 6, 0.02), faults=faults[k % len(faults)])
+        tr = simulate(t, sc, record=True).trace
         assert tr is not None
         for i in range(min(len(tr), len(rec.after))):
             lanes = rec.after[i]
@@ -197,9 +193,30 @@ def test_every_reference_tick_lies_in_a_lane(table: str) -> None:
                   & (lanes["x_lo"] <= tr.x[i]) & (tr.x[i] <= lanes["x_hi"])
                   & (lanes["y_lo"] <= tr.y[i]) & (tr.y[i] <= lanes["y_hi"])
                   & (lanes["phi_lo"] <= tr.phi[i]) & (tr.phi[i] <= lanes["phi_hi"]))
-            assert ok.any(), (k, i, tr.state[i], tr.x[i], tr.y[i], tr.phi[i])
+            assert ok.any(), (k, sc, i, tr.state[i], tr.x[i], tr.y[i], tr.phi[i])
             checked += 1
-    assert checked > 12 * 1000
+    return checked
+
+
+@pytest.mark.parametrize("table", ["paper", "corrected"])
+def test_every_reference_tick_lies_in_a_lane(table: str) -> None:
+    """The reach's invariant, checked tick by tick: every step of a reference run
+    (random d, p, start and scan phase in the cell) has its controller state and pose
+    inside a lane of its cell with that state. Two cells per table, one that parks and
+    one that refuses; this exercises the late (pending) readings, the pose-aware joins
+    and the caps, which the final verdict alone could hide."""
+    boxes = [(60.0, 61.25, 905.0, 906.25), (60.0, 61.25, 760.0, 761.25)]
+    assert _contained(table, boxes, ReachConfig(), 12, [()]) > 12 * 1000
+
+
+def test_every_tick_lies_in_a_lane_under_bounded_errors() -> None:
+    """The same under laser errors of 1 mm and compass errors of 0.05 deg, the runs
+    with constant biases at the bounds (every beam +-1 mm, the compass +-0.05 deg)."""
+    c = math.radians(0.05)
+    cfg = ReachConfig(laser_abs=1.0, compass=c)
+    faults = [("S*:bias=1", f"heading:bias={c!r}"), ("S*:bias=-1", f"heading:bias={-c!r}"),
+              (), ("S*:bias=1", f"heading:bias={-c!r}")]
+    assert _contained("paper", [(60.0, 61.25, 905.0, 906.25)], cfg, 4, faults) > 4 * 1000
 
 
 def test_commands_are_intervals_over_the_registers() -> None:

@@ -76,6 +76,10 @@ class ReachConfig:
         Lanes kept per cell, scan phase, state and set of live registers (those that
         differ in pose only: they entered the state at different ticks); more are
         joined with the lanes of the nearest pose (0: never).
+    points : int
+        Most lanes one firing lane is split into, one per value of the integer inputs
+        its assignments read (a reading under a laser error of 10 mm takes about 20
+        values; each lane then latches exact registers).
     slices : int
         At a scan, a lane on which a guard that reads a beam is undecided is cut into
         this many lanes along x, so that a reading (and the guard it decides) is
@@ -100,6 +104,7 @@ class ReachConfig:
     max_lanes: int = 400_000
     per_group: int = 48
     per_pose: int = 12
+    points: int = 32
     slices: int = 6
     lidar: LidarModel = field(default_factory=LidarModel)
     laser_abs: float = 0.0
@@ -812,21 +817,18 @@ class _Reach:
         lanes.cols["st"] = np.full(len(lanes), target, dtype=np.intp)
         return lanes
 
-    #: most lanes one firing lane is split into, over all its integer inputs (:meth:`fire`)
-    POINTS = 8
-
     def points(self, lanes: _Lanes, env: dict[str, Interval], name: str, beams: list[str],
                mult: IntArray) -> tuple[_Lanes, dict[str, Interval], IntArray]:
         """Lanes where the integer input ``name`` may take 2 or more values, split into
         one lane per value (the input, and for the odometer the distance box, narrowed
         to it), where the lane's split so far (``mult``) times the values stays within
-        :attr:`POINTS`. The values cover the interval, so the lanes still hold every
+        :attr:`ReachConfig.points`. The values cover the interval, so the lanes still hold every
         run. Returns the lanes, their environment and their new ``mult``."""
         v = env[name]
         lo, hi = np.broadcast_to(v.lo, (len(lanes),)), np.broadcast_to(v.hi, (len(lanes),))
         fin = np.isfinite(lo) & np.isfinite(hi) & (lo == np.round(lo)) & (hi == np.round(hi))
         cnt = np.where(fin, hi - lo + 1.0, 1.0)
-        cut = fin & (cnt > 1.0) & (cnt * mult <= self.POINTS)
+        cut = fin & (cnt > 1.0) & (cnt * mult <= self.cfg.points)
         if not cut.any():
             return lanes, env, mult
         reps = np.where(cut, cnt, 1.0).astype(np.intp)

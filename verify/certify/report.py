@@ -3,38 +3,104 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 from baliza.rules.model import Table
 from baliza.verify.certify.cells import VERDICTS, CertifyResult, CertifySpec
 
 
-def edges(result: CertifyResult) -> dict[str, Any]:
-    """The certified edges over d: per d strip (the first cells' d bounds), the smallest p
-    from which every cell up to p_max parks (``parks`` or ``parks-short``), and the largest
-    p below which every cell refuses [mm]; NaN where there is none."""
-    strips: dict[tuple[float, float], list[Any]] = {}
-    for c in result.cells:
-        d0, d1, _, _ = c.box
-        strips.setdefault((d0, d1), []).append(c)
-    rows = []
-    for (d0, d1), cells in sorted(strips.items()):
-        cells.sort(key=lambda c: c.box[2])
-        park_from = math.nan
-        for c in reversed(cells):
-            if c.verdict in ("parks", "parks-short"):
-                park_from = c.box[2]
-            else:
-                break
+@dataclass(frozen=True)
+class Strip:
+    """One strip of d [mm] of a certificate: its certified edges and the exact p*(d).
+
+    ``refuses_to``: every cell of the strip with p up to it refuses (from the domain's
+    bottom; NaN: the bottom cell does not). ``parks_from`` .. ``parks_to``: the first run
+    of cells above that which all park (``parks`` or ``parks-short``; NaN: none);
+    ``parks_to`` is the domain's top unless a cell above the run does not park.
+    ``p_star``: the least and greatest p*(d) at the strip's ends and middle (NaN where
+    no p in the range is feasible).
+    """
+
+    d: tuple[float, float]
+    refuses_to: float
+    parks_from: float
+    parks_to: float
+    p_star: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Tightness:
+    """Where the certified edge lies against the verifier's p*(d) [mm].
+
+    ``parks_above``: every strip parks from ``p*(d) + parks_above`` (the largest
+    ``parks_from - min p*`` over the strips), up to ``parks_to``; ``refuses_below``:
+    every strip refuses up to ``p*(d) - refuses_below``; ``band``: the widest gap
+    between the two edges of a strip (where a cell is ``safe``, ``unknown`` or
+    ``violated``). NaN when some strip has no such edge. ``to_top``: the strips whose
+    parking run reaches the domain's top.
+    """
+
+    strips: list[Strip]
+    parks_above: float
+    refuses_below: float
+    band: float
+    to_top: int
+
+
+def tightness(result: CertifyResult, table: Table) -> Tightness:
+    """The certified edges per strip of d (the finest strips of the cells) against the
+    verifier's p*(d) (:func:`verify.geometry.boundary.feasibility_boundary`, evaluated
+    at each strip's ends and middle)."""
+    from baliza.verify.geometry.boundary import feasibility_boundary
+
+    cuts = sorted({v for c in result.cells for v in c.box[:2]})
+    pairs = list(zip(cuts[:-1], cuts[1:], strict=True))
+    ds = sorted({v for a, b in pairs for v in (a, (a + b) / 2, b)})
+    bnd = feasibility_boundary(table, ds) if ds else None
+    star = dict(zip(ds, bnd.p_star.tolist(), strict=True)) if bnd is not None else {}
+    top = max((c.box[3] for c in result.cells), default=math.nan)
+    strips = []
+    for a, b in pairs:
+        cells = sorted((c for c in result.cells if c.box[0] <= a and c.box[1] >= b),
+                       key=lambda c: c.box[2])
         refuse_to = math.nan
-        for c in cells:
-            if c.verdict == "refuses":
-                refuse_to = c.box[3]
-            else:
-                break
-        rows.append({"d_mm": [d0, d1], "parks_from_p_mm": park_from,
-                     "refuses_below_p_mm": refuse_to})
-    return {"strips": rows}
+        k = 0
+        while k < len(cells) and cells[k].verdict == "refuses":
+            refuse_to = cells[k].box[3]
+            k += 1
+        while k < len(cells) and cells[k].verdict not in ("parks", "parks-short"):
+            k += 1
+        park_from = park_to = math.nan
+        while k < len(cells) and cells[k].verdict in ("parks", "parks-short"):
+            if math.isnan(park_from):
+                park_from = cells[k].box[2]
+            park_to = cells[k].box[3]
+            k += 1
+        ps = [star[v] for v in (a, (a + b) / 2, b)]
+        strips.append(Strip((a, b), refuse_to, park_from, park_to, (min(ps), max(ps))))
+
+    def worst(vals: list[float]) -> float:
+        return max(vals) if vals and not any(math.isnan(v) for v in vals) else math.nan
+
+    return Tightness(strips,
+                     worst([s.parks_from - s.p_star[0] for s in strips]),
+                     worst([s.p_star[1] - s.refuses_to for s in strips]),
+                     worst([s.parks_from - s.refuses_to for s in strips]),
+                     sum(1 for s in strips if s.parks_to == top))
+
+
+def tightness_text(t: Tightness) -> str:
+    """One line: the certified edges against p*(d)."""
+    def mm(v: float) -> str:
+        return "none" if math.isnan(v) else f"{v:+.1f} mm"
+
+    up = ("" if t.to_top == len(t.strips) else
+          f" (to the top of p in {t.to_top} of them, the others up to a cell that does not"
+          " park)")
+    return (f"edge: parks from p*(d) {mm(t.parks_above)}, refuses up to p*(d) "
+            f"{mm(-t.refuses_below)}, band at most {mm(t.band).lstrip('+')} wide "
+            f"({len(t.strips)} strips of d{up}; p* at their ends and middles)")
 
 
 def uncertainty_text(s: CertifySpec) -> str:
@@ -57,8 +123,9 @@ def uncertainty_text(s: CertifySpec) -> str:
     return ", ".join(parts)
 
 
-def summary(result: CertifyResult, table: Table) -> str:
-    """A few lines: counts and areas per verdict, the decided share, the undecided cells."""
+def summary(result: CertifyResult, table: Table, edge: bool = True) -> str:
+    """A few lines: counts and areas per verdict, the decided share, the certified edge
+    against p*(d) (``edge``), the undecided cells."""
     counts, areas = result.counts(), result.areas()
     total = sum(areas.values())
     s = result.spec
@@ -69,6 +136,8 @@ def summary(result: CertifyResult, table: Table) -> str:
     lines.append("  " + ", ".join(f"{v} {counts[v]} ({100 * areas[v] / total:.1f} %)"
                                   for v in VERDICTS if counts[v]))
     lines.append(f"  decided: {100 * result.decided_fraction():.2f} % of the area")
+    if edge:
+        lines.append("  " + tightness_text(tightness(result, table)))
     for c in result.cells:
         if c.verdict in ("violated", "unknown"):
             d0, d1, p0, p1 = c.box
