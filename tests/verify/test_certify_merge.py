@@ -237,3 +237,20 @@ def test_commands_are_intervals_over_the_registers() -> None:
     assert (steer.lo <= -np.arctan(l_ / 700.0)).all() and (-np.arctan(l_ / 700.0) < steer.hi).all()
     assert (steer.lo < -np.arctan(l_ / 800.0)).all() and (-np.arctan(l_ / 800.0) <= steer.hi).all()
     assert (speed.lo == -t.constants["v_slow"]).all() and (speed.hi == speed.lo).all()
+
+
+def test_a_beam_read_by_an_invariant_only_is_read() -> None:
+    """An invariant may read a beam that no guard, assignment or output reads: the
+    reach must still enclose it (it was missing from the environment)."""
+    from pathlib import Path
+
+    from baliza.rules import bundled_tables, load_text
+
+    text = Path(bundled_tables()["paper"]).read_text(encoding="utf-8")
+    assert "\ninvariants:\n" in text
+    text = text.replace("\ninvariants:\n", "\ninvariants:\n  - id: sf2-seen\n"
+                        "    always: SF2 >= 0\n    in: [ARC1]\n", 1)
+    comp = _Compiled(load_text(text, "inv-beam.yaml"))
+    assert "SF2" in comp.beams
+    assert comp.use[comp.code["ARC1"], comp.beams.index("SF2")]
+    assert not comp.use[comp.code["SEARCH"], comp.beams.index("SF2")]

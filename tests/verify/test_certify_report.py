@@ -65,3 +65,22 @@ def test_parking_run_below_a_violated_top() -> None:
     assert (s.refuses_to, s.parks_from, s.parks_to) == (795.0, 800.0, 820.0)
     assert t.to_top == 0 and t.band == 5.0
     assert "to the top of p in 0 of them" in summary(_result(cells), load("paper"))
+
+
+def test_a_table_without_maneuver_roles_has_edges_but_no_p_star() -> None:
+    """The maneuver section is optional (the certificate does not need it): without it
+    the summary still gives the edges, and p*(d) is unavailable (NaN), not a crash."""
+    import re
+    from pathlib import Path
+
+    from baliza.rules import bundled_tables, load_text
+
+    text = Path(bundled_tables()["paper"]).read_text(encoding="utf-8")
+    text = re.sub(r"\nmaneuver:.*?\n(?=\S)", "\n", text, flags=re.S)
+    assert "maneuver:" not in text
+    table = load_text(text, "no-maneuver.yaml")
+    cells = [(60.0, 65.0, 780.0, 800.0, "refuses"), (60.0, 65.0, 800.0, 830.0, "parks")]
+    t = tightness(_result(cells), table)
+    assert t.strips[0].refuses_to == 800.0 and t.strips[0].parks_from == 800.0
+    assert math.isnan(t.strips[0].p_star[0]) and math.isnan(t.parks_above)
+    assert "band at most 0.0 mm wide" in summary(_result(cells), table)

@@ -218,7 +218,9 @@ class _Lanes:
         """
         c = self.cols
         st = c["st"]
-        key = (c["cell"].astype(np.int64) * 64 + c["ph"]) * 256 + st
+        # one integer per (cell, phase, state), packed by the columns' own ranges
+        n_ph, n_st = int(c["ph"].max()) + 1, int(st.max()) + 1
+        key = (c["cell"].astype(np.int64) * n_ph + c["ph"]) * n_st + st
         names = regs_order if regs_order is not None else sorted(
             k[2:-3] for k in c if k.startswith("r_") and k.endswith("_lo"))
         regs: list[NDArray[Any]] = []
@@ -282,6 +284,8 @@ class _Compiled:
         for s in table.states:
             for o in s.outputs.values():
                 read |= o.names()
+        for inv in table.invariants:
+            read |= inv.expr.names()
         self.beams = [b for b in BEAMS if b in read and b in inputs]
         self.trans: dict[int, list[tuple[Any, ...]]] = {}
         for s in table.states:

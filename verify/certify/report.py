@@ -19,7 +19,7 @@ class Strip:
     of cells above that which all park (``parks`` or ``parks-short``; NaN: none);
     ``parks_to`` is the domain's top unless a cell above the run does not park.
     ``p_star``: the least and greatest p*(d) at the strip's ends and middle (NaN where
-    no p in the range is feasible).
+    no p in the range is feasible at one of them, or the table has no Eq. 5 geometry).
     """
 
     d: tuple[float, float]
@@ -53,12 +53,16 @@ def tightness(result: CertifyResult, table: Table) -> Tightness:
     verifier's p*(d) (:func:`verify.geometry.boundary.feasibility_boundary`, evaluated
     at each strip's ends and middle)."""
     from baliza.verify.geometry.boundary import feasibility_boundary
+    from baliza.verify.geometry.spec import GeometryUnavailable
 
     cuts = sorted({v for c in result.cells for v in c.box[:2]})
     pairs = list(zip(cuts[:-1], cuts[1:], strict=True))
     ds = sorted({v for a, b in pairs for v in (a, (a + b) / 2, b)})
-    bnd = feasibility_boundary(table, ds) if ds else None
-    star = dict(zip(ds, bnd.p_star.tolist(), strict=True)) if bnd is not None else {}
+    try:
+        star = dict(zip(ds, feasibility_boundary(table, ds).p_star.tolist(), strict=True))
+    except GeometryUnavailable:
+        # no maneuver roles (or no Eq. 5 geometry): the edges without p*
+        star = dict.fromkeys(ds, math.nan)
     top = max((c.box[3] for c in result.cells), default=math.nan)
     strips = []
     for a, b in pairs:
@@ -78,7 +82,9 @@ def tightness(result: CertifyResult, table: Table) -> Tightness:
             park_to = cells[k].box[3]
             k += 1
         ps = [star[v] for v in (a, (a + b) / 2, b)]
-        strips.append(Strip((a, b), refuse_to, park_from, park_to, (min(ps), max(ps))))
+        lim = ((math.nan, math.nan) if any(math.isnan(v) for v in ps)
+               else (min(ps), max(ps)))
+        strips.append(Strip((a, b), refuse_to, park_from, park_to, lim))
 
     def worst(vals: list[float]) -> float:
         return max(vals) if vals and not any(math.isnan(v) for v in vals) else math.nan
