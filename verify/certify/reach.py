@@ -276,16 +276,8 @@ class _Compiled:
         unknown = inputs - set(BEAMS) - {"heading", "odometer"}
         if unknown:
             raise ValueError(f"the certificate knows no input {', '.join(sorted(unknown))}")
-        read: set[str] = set()
-        for tr in table.transitions:
-            read |= tr.guard.names()
-            for a in tr.assignments:
-                read |= a.expr.names()
-        for s in table.states:
-            for o in s.outputs.values():
-                read |= o.names()
-        for inv in table.invariants:
-            read |= inv.expr.names()
+        state_reads = {s.name: _state_reads(table, s.name) for s in table.states}
+        read = set().union(*state_reads.values())
         self.beams = [b for b in BEAMS if b in read and b in inputs]
         self.trans: dict[int, list[tuple[Any, ...]]] = {}
         for s in table.states:
@@ -304,21 +296,9 @@ class _Compiled:
         self.invariants = [(i.id, compile_interval(i.expr), i.expr.names() & set(self.beams),
                             None if i.states is None else [self.code[x] for x in i.states])
                            for i in table.invariants]
-        # the beams a lane in each state reads: its transitions' guards and
-        # assignments, its outputs and the invariants that hold in it
-        self.use = np.zeros((len(self.states), len(self.beams)), dtype=bool)
-        for s in table.states:
-            own: set[str] = s.outputs["speed"].names() | s.outputs["steer"].names()
-            for tr in table.outgoing(s.name):
-                own |= tr.guard.names()
-                for a in tr.assignments:
-                    own |= a.expr.names()
-            for inv in table.invariants:
-                if inv.states is None or s.name in inv.states:
-                    own |= inv.expr.names()
-            for j, b in enumerate(self.beams):
-                self.use[self.code[s.name], j] = b in own
-        self.succ = {s.name: {tr.target for tr in table.outgoing(s.name)} for s in table.states}
+        # the beams a lane in each state reads
+        self.use = np.array([[b in state_reads[name] for b in self.beams] for name in self.states],
+                            dtype=bool).reshape(len(self.states), len(self.beams))
         # per transition: the integer inputs its assignments read, split per value when
         # it fires (:meth:`_Reach.fire`): the odometer, then its beams in table order
         self.split_inputs: dict[str, list[str]] = {}
@@ -327,32 +307,15 @@ class _Compiled:
                 assigned = {n for a in tr.assignments for n in a.expr.names()}
                 self.split_inputs[tr.id] = [n for n in ("odometer", *beams) if n in assigned]
         self.constants = {k: Interval.point(v) for k, v in table.constants.items()}
-        self.live = self._live_registers()
+        self.live = self._live_registers(state_reads)
 
-    def _live_registers(self) -> BoolArray:
+    def _live_registers(self, reads: dict[str, set[str]]) -> BoolArray:
         """Per state code and register (of :attr:`regs`): may the register's value in
-        that state still be read, by a guard, an assignment, an output or an invariant
-        of a state reached before the register is assigned again?
-
-        Assignments run in order, each seeing the values assigned before it
-        (:mod:`fsm.engine`): a register an assignment reads after an earlier one of
-        the same transition wrote it is not read from the state. The answer may only
-        err towards "live" (that keeps lanes apart; "dead" lets them join).
-        """
+        that state still be read (``reads``: :func:`_state_reads` per state) in a state
+        reached before the register is assigned again? The answer may only err towards
+        "live" (that keeps lanes apart; "dead" lets them join)."""
         table, regs = self.table, set(self.regs)
-        live: dict[str, set[str]] = {}
-        for s in table.states:
-            r = s.outputs["speed"].names() | s.outputs["steer"].names()
-            for inv in table.invariants:
-                if inv.states is None or s.name in inv.states:
-                    r |= inv.expr.names()
-            for tr in table.outgoing(s.name):
-                r |= tr.guard.names()
-                written: set[str] = set()
-                for a in tr.assignments:
-                    r |= a.expr.names() - written
-                    written.add(a.register)
-            live[s.name] = r & regs
+        live = {name: r & regs for name, r in reads.items()}
         changed = True
         while changed:
             changed = False
@@ -371,6 +334,27 @@ class _Compiled:
     def beam_guards(self, st: int) -> list[tuple[Any, list[str]]]:
         """The compiled guards of state code ``st`` that read a beam, with its beams."""
         return [(guard, beams) for _tr, guard, _a, beams, _t in self.trans[st] if beams]
+
+
+def _state_reads(table: Table, state: str) -> set[str]:
+    """The names a lane in ``state`` reads: its outputs, the invariants that hold in it,
+    its transitions' guards and assignments.
+
+    Assignments run in order, each seeing the values assigned before it
+    (:mod:`fsm.engine`): a register an assignment reads after an earlier one of the
+    same transition wrote it is not read from the state."""
+    s = table.state(state)
+    out: set[str] = set().union(*(o.names() for o in s.outputs.values()))
+    for inv in table.invariants:
+        if inv.states is None or state in inv.states:
+            out |= inv.expr.names()
+    for tr in table.outgoing(state):
+        out |= tr.guard.names()
+        written: set[str] = set()
+        for a in tr.assignments:
+            out |= a.expr.names() - written
+            written.add(a.register)
+    return out
 
 
 def _cap(starts: IntArray, first: BoolArray, cap: int) -> IntArray:
@@ -502,7 +486,7 @@ class _Reach:
         Every beam's new reading is *pending*: the lane keeps the box of its pose at
         the scan (``sc_x``, ``sc_y``, ``sc_phi``), and a reading is enclosed from that
         box when the lane's state first reads the beam before the next scan
-        (:meth:`materialise`): now for the beams of the lane's own state, later for a
+        (:meth:`read`): now for the beams of the lane's own state, later for a
         state it enters. A lane whose reading may jump (a beam at an obstacle's
         corner) is split, one lane per disjoint candidate reading.
 
@@ -536,14 +520,6 @@ class _Reach:
         del read.cols["origin"]
         return _Lanes.concat([rest, read]) if len(rest) else read
 
-    def materialise(self, lanes: _Lanes) -> _Lanes:
-        """Enclose the pending readings that the lanes' states read (from the pose box
-        at the scan); lanes may split at reading jumps. Readings of a scan are held
-        until the next one, so a reading enclosed late is the same reading."""
-        if not self.comp.beams or not len(lanes):
-            return lanes
-        return self.read(lanes)
-
     def undecided(self, lanes: _Lanes) -> BoolArray:
         """Lanes where a guard of their state that reads a beam is undecided (may hold
         and may fail, or its reading may be missing)."""
@@ -564,7 +540,9 @@ class _Reach:
 
     def read(self, sub: _Lanes) -> _Lanes:
         """The pending readings of the beams that each lane's state reads, enclosed over
-        the lane's pose box at the scan (split at reading jumps); the others stay."""
+        the lane's pose box at the scan (split at reading jumps); the others stay.
+        Readings of a scan are held until the next one, so a reading enclosed late is
+        the same reading."""
         lm = self.cfg.lidar
         use = self.comp.use[sub.cols["st"]]
         todo = np.zeros(len(sub), dtype=bool)
@@ -664,7 +642,7 @@ class _Reach:
     def tick(self, lanes: _Lanes) -> tuple[_Lanes, Interval, Interval]:
         """Fire the transitions; returns the successor lanes and their commands."""
         comp, f = self.comp, self.facts
-        lanes = self.materialise(lanes)
+        lanes = self.read(lanes)  # the pending readings this tick's guards read
         env_all = self.env(lanes)
         parts: list[_Lanes] = []
         for st in np.unique(lanes.cols["st"]):
@@ -706,7 +684,7 @@ class _Reach:
         out = _Lanes.concat(parts).merge(self.cfg.per_group, comp.live, comp.regs,
                                          self.cfg.per_pose)
         # the states entered read their outputs' and invariants' beams now
-        out = self.materialise(out)
+        out = self.read(out)
         speed, steer = self.outputs(out)
         self.invariants(out, speed, steer)
         return out, speed, steer
