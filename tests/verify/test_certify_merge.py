@@ -153,8 +153,8 @@ class _Recording(_Reach):
         super().__init__(*a, **k)
         self.after: list[dict[str, Any]] = []
 
-    def tick(self, lanes: _Lanes) -> tuple[_Lanes, Interval, Interval]:
-        out, speed, steer = super().tick(lanes)
+    def tick(self, lanes: _Lanes, k: int = -1) -> tuple[_Lanes, Interval, Interval]:
+        out, speed, steer = super().tick(lanes, k)
         c = out.cols
         self.after.append({k: c[k].copy() for k in ("cell", "st", "x_lo", "x_hi", "y_lo",
                                                    "y_hi", "phi_lo", "phi_hi")})

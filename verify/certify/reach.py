@@ -84,6 +84,11 @@ class ReachConfig:
         At a scan, a lane on which a guard that reads a beam is undecided is cut into
         this many lanes along x, so that a reading (and the guard it decides) is
         enclosed over a finer box.
+    contract : int
+        At the tick after a scan, a lane on which a guard that reads a beam is
+        undecided has its x box narrowed for each outcome (:meth:`_Reach.contract`):
+        the box is cut into this many slices, each read again, and the slices on
+        which the guard cannot take that outcome are dropped (0 or 1: never).
     laser_abs, laser_rel : float
         Bounded laser error: every reading of a true range ``r`` [mm] may be off by up
         to ``max(laser_abs, laser_rel * r)`` before the 1 mm rounding (the Hokuyo
@@ -106,6 +111,7 @@ class ReachConfig:
     per_pose: int = 12
     points: int = 32
     slices: int = 6
+    contract: int = 8
     lidar: LidarModel = field(default_factory=LidarModel)
     laser_abs: float = 0.0
     laser_rel: float = 0.0
@@ -195,7 +201,8 @@ class _Lanes:
         return _Lanes({k: np.concatenate([p.cols[k] for p in parts]) for k in keys})
 
     def merge(self, per_group: int = 0, live: BoolArray | None = None,
-              regs_order: list[str] | None = None, per_pose: int = 0) -> _Lanes:
+              regs_order: list[str] | None = None, per_pose: int = 0,
+              use: BoolArray | None = None, beams: list[str] | None = None) -> _Lanes:
         """Join lanes that hold runs of the same cell, phase and state where their hull
         loses (almost) nothing.
 
@@ -229,6 +236,17 @@ class _Lanes:
                 col = c["r_" + reg + side]
                 regs.append(col if live is None else np.where(live[st, j], col, 0.0))
         pose = [c[k] for k in ("y_lo", "y_hi", "phi_lo", "phi_hi", "s_lo", "s_hi")]
+        if use is not None and beams:
+            # a held reading that the state reads keeps lanes apart: it was enclosed
+            # over the lane's own box, or narrowed by a guard, and a hull of two would
+            # lose what it decided (the slices of a lane that did not fire would fire
+            # on the hull of their readings)
+            for j, b in enumerate(beams):
+                held = use[st, j] & ~c["b_" + b + "_pend"]
+                for side in ("_lo", "_hi"):
+                    pose.append(np.where(held, c["b_" + b + side], 0.0))
+                for flag in ("_nan", "_val"):
+                    pose.append(held & c["b_" + b + flag])
         order = np.lexsort([c["x_lo"], *pose[::-1], *regs[::-1], key])
         ks = key[order]
         new_key = np.r_[True, ks[1:] != ks[:-1]]
@@ -308,6 +326,14 @@ class _Compiled:
                 self.split_inputs[tr.id] = [n for n in ("odometer", *beams) if n in assigned]
         self.constants = {k: Interval.point(v) for k, v in table.constants.items()}
         self.live = self._live_registers(state_reads)
+        # the transitions whose guard reads held readings, registers and constants only:
+        # once it failed on a lane's readings, it fails until the next scan (the
+        # registers change only when a transition fires); the lane's column
+        # ``q_<id>`` says whether it may still fire
+        static = set(self.beams) | set(self.regs) | set(self.constants)
+        self.held = {tr.id: "q_" + tr.id for lst in self.trans.values()
+                     for tr, _g, _a, beams, _t in lst
+                     if beams and tr.guard.names() <= static}
 
     def _live_registers(self, reads: dict[str, set[str]]) -> BoolArray:
         """Per state code and register (of :attr:`regs`): may the register's value in
@@ -478,6 +504,8 @@ class _Reach:
         if comp.beams:
             for q in ("x", "y", "phi"):
                 lanes.set_iv("sc_" + q, lanes.iv(q))
+        for col in comp.held.values():
+            cols[col] = np.ones(m, dtype=bool)
         return self.scan(lanes, np.asarray(ph == 0))
 
     def scan(self, lanes: _Lanes, mask: BoolArray) -> _Lanes:
@@ -639,10 +667,18 @@ class _Reach:
         return Interval(np.nextafter(s.lo - e, -np.inf), np.nextafter(s.hi + e, np.inf))
 
     # -- one controller tick ------------------------------------------------
-    def tick(self, lanes: _Lanes) -> tuple[_Lanes, Interval, Interval]:
-        """Fire the transitions; returns the successor lanes and their commands."""
+    def tick(self, lanes: _Lanes, k: int = -1) -> tuple[_Lanes, Interval, Interval]:
+        """Fire the transitions at step ``k`` (the steps moved so far: -1, no lane
+        scanned just before); returns the successor lanes and their commands."""
         comp, f = self.comp, self.facts
         lanes = self.read(lanes)  # the pending readings this tick's guards read
+        ph = lanes.cols["ph"]
+        # the lanes scanned at the end of the last step: their pose box is still the
+        # box of the pose at the scan (no move since), the one their readings are of
+        lanes.cols["fresh"] = (k >= ph) & ((k - ph) % self.steps == 0)
+        lanes.cols["row"] = np.zeros(len(lanes), dtype=np.intp)
+        for col in comp.held.values():
+            lanes.cols[col] = lanes.cols[col] | lanes.cols["fresh"]  # new readings
         env_all = self.env(lanes)
         parts: list[_Lanes] = []
         for st in np.unique(lanes.cols["st"]):
@@ -652,6 +688,7 @@ class _Reach:
             for tr, guard, assigns, beams, target in comp.trans[int(st)]:
                 if not len(cur):
                     break
+                cur.cols["row"] = np.arange(len(cur))  # finds the lanes after a narrowing
                 must_nan = np.zeros(len(cur), dtype=bool)
                 may_nan = np.zeros(len(cur), dtype=bool)
                 for b in beams:
@@ -663,10 +700,23 @@ class _Reach:
                 f.may_error[cells[err & ~must_nan]] = True
                 fire = g.may_true & ~must_nan
                 stay = g.may_false | may_nan
+                quiet = comp.held.get(tr.id)
+                if quiet is not None:
+                    # failed on these readings before (a join may have lost the narrowing)
+                    fire = fire & cur.cols[quiet]
+                    stay = stay | ~cur.cols[quiet]
+                # the pose at which a lane enters a final state is judged: narrow it
+                maybe = (fire & stay & cur.cols["fresh"]
+                         if beams and target in comp.finals else None)
                 if fire.any():
                     fi = np.flatnonzero(fire)
-                    parts.append(self.fire(cur.take(fi), _take_env(env, fi),
-                                           tr, guard, assigns, beams, target))
+                    firing, fenv = cur.take(fi), _take_env(env, fi)
+                    if maybe is not None and maybe[fi].any():
+                        firing = self.contract(firing, maybe[fi], guard, beams, True)
+                        fenv = self.env(firing)
+                    if len(firing):
+                        parts.append(self.fire(firing, fenv, tr, guard, assigns, beams,
+                                               target))
                 si = np.flatnonzero(stay)
                 cur = cur.take(si)
                 env = _take_env(env, si)
@@ -676,12 +726,21 @@ class _Reach:
                     nar = narrow_guard(tr.guard, False, env,
                                        set(beams) | set(comp.regs) | {"heading", "odometer"})
                     cur, env = self.apply_narrow(cur, env, nar, beams)
+                if quiet is not None:
+                    cur.cols[quiet] = np.zeros(len(cur), dtype=bool)
+                if maybe is not None and len(cur):
+                    was = maybe[cur.cols["row"]]
+                    if was.any():
+                        cur = self.contract(cur, was, guard, beams, False)
+                        env = self.env(cur)
             if len(cur):
                 parts.append(cur)
         if not parts:
             none = Interval.point(np.zeros(0))
             return lanes.take(np.zeros(0, dtype=np.intp)), none, none
-        out = _Lanes.concat(parts).merge(self.cfg.per_group, comp.live, comp.regs,
+        out = _Lanes.concat(parts)
+        del out.cols["fresh"], out.cols["row"]
+        out = out.merge(self.cfg.per_group, comp.live, comp.regs,
                                          self.cfg.per_pose)
         # the states entered read their outputs' and invariants' beams now
         out = self.read(out)
@@ -706,6 +765,87 @@ class _Reach:
             if states is not None:
                 bad &= np.isin(st, states)
             self.facts.invariant[iid][cells[bad]] = True
+
+    def contract(self, lanes: _Lanes, which: BoolArray, guard: Any, beams: list[str],
+                 want: bool) -> _Lanes:
+        """The lanes ``which`` (scanned just before this tick, so their pose box is the
+        box of the pose their readings are of) with their x box narrowed to where the
+        guard may come out ``want`` (a contractor: fire, or not yet).
+
+        The scan box is cut into :attr:`ReachConfig.contract` slices along x, the
+        guard's beams are read again from each slice (:meth:`read`, the enclosure of
+        the scan) and intersected with the lane's held readings (already narrowed by
+        the guards decided before), and the guard is evaluated on each slice: a slice
+        on which it cannot take the outcome holds no run of the lane, since every run's
+        reading lies in its slice's enclosure. The lane becomes the hull of the slices
+        kept (pose and readings); a lane with none is dropped. Every run of the lane
+        that takes the outcome is in a slice kept, so the narrowed lanes still hold
+        every run that takes it.
+        """
+        n_cut = self.cfg.contract
+        wide = which & (lanes.cols["sc_x_hi"] - lanes.cols["sc_x_lo"] > 1e-3)
+        if n_cut <= 1 or not wide.any():
+            return lanes
+        wi = np.flatnonzero(wide)
+        sub = lanes.take(wi)
+        sub.cols["origin"] = np.arange(len(sub))
+        fine = self.slice(sub, "sc_x", n_cut)
+        for b in beams:
+            fine.cols["b_" + b + "_pend"] = np.ones(len(fine), dtype=bool)
+        fine = self.read(fine)
+        o = fine.cols["origin"]
+        keep = np.ones(len(fine), dtype=bool)
+        must_nan = np.zeros(len(fine), dtype=bool)
+        may_nan = np.zeros(len(fine), dtype=bool)
+        for b in beams:
+            col = "b_" + b
+            lo = np.maximum(fine.cols[col + "_lo"], sub.cols[col + "_lo"][o])
+            hi = np.minimum(fine.cols[col + "_hi"], sub.cols[col + "_hi"][o])
+            val = fine.cols[col + "_val"] & sub.cols[col + "_val"][o] & (lo <= hi)
+            nan = fine.cols[col + "_nan"] & sub.cols[col + "_nan"][o]
+            keep &= val | nan
+            fine.cols[col + "_lo"] = np.where(val, lo, fine.cols[col + "_lo"])
+            fine.cols[col + "_hi"] = np.where(val, hi, fine.cols[col + "_hi"])
+            fine.cols[col + "_val"], fine.cols[col + "_nan"] = val, nan
+            must_nan |= ~val
+            may_nan |= nan
+        g, _ = guard(self.env(fine))
+        assert isinstance(g, Bool3)
+        if want:
+            keep &= np.broadcast_to(g.may_true, keep.shape) & ~must_nan
+        else:
+            keep &= np.broadcast_to(g.may_false, keep.shape) | may_nan
+        kept = fine.take(np.flatnonzero(keep))
+        ko = kept.cols["origin"]
+        alive = np.zeros(len(sub), dtype=bool)
+        alive[ko] = True
+        hull = {"sc_x_lo": np.full(len(sub), np.inf), "sc_x_hi": np.full(len(sub), -np.inf)}
+        np.minimum.at(hull["sc_x_lo"], ko, kept.cols["sc_x_lo"])
+        np.maximum.at(hull["sc_x_hi"], ko, kept.cols["sc_x_hi"])
+        for b in beams:
+            col = "b_" + b
+            lo, hi = np.full(len(sub), np.inf), np.full(len(sub), -np.inf)
+            vk = kept.cols[col + "_val"]
+            np.minimum.at(lo, ko[vk], kept.cols[col + "_lo"][vk])
+            np.maximum.at(hi, ko[vk], kept.cols[col + "_hi"][vk])
+            val = np.zeros(len(sub), dtype=bool)
+            nan = np.zeros(len(sub), dtype=bool)
+            val[ko[vk]] = True
+            nan[ko[kept.cols[col + "_nan"]]] = True
+            sub.cols[col + "_lo"] = np.where(val, lo, sub.cols[col + "_lo"])
+            sub.cols[col + "_hi"] = np.where(val, hi, sub.cols[col + "_hi"])
+            sub.cols[col + "_val"], sub.cols[col + "_nan"] = val, nan
+        sub.cols["sc_x_lo"] = np.where(alive, hull["sc_x_lo"], sub.cols["sc_x_lo"])
+        sub.cols["sc_x_hi"] = np.where(alive, hull["sc_x_hi"], sub.cols["sc_x_hi"])
+        # the pose is the pose at the scan: x lies in the narrowed scan box too
+        sub.cols["x_lo"] = np.maximum(sub.cols["x_lo"], sub.cols["sc_x_lo"])
+        sub.cols["x_hi"] = np.minimum(sub.cols["x_hi"], sub.cols["sc_x_hi"])
+        alive &= sub.cols["x_lo"] <= sub.cols["x_hi"]
+        del sub.cols["origin"]
+        sub = sub.take(np.flatnonzero(alive))
+        rest = lanes.take(np.flatnonzero(~wide))
+        return _Lanes.concat([rest, sub]) if len(rest) and len(sub) else (sub if len(sub)
+                                                                          else rest)
 
     def apply_narrow(self, cur: _Lanes, env: dict[str, Interval], nar: dict[str, Interval],
                      beams: list[str]) -> tuple[_Lanes, dict[str, Interval]]:
@@ -769,6 +909,9 @@ class _Reach:
         """
         for b in beams:
             lanes.cols["b_" + b + "_nan"] = np.zeros(len(lanes), dtype=bool)
+        for col in self.comp.held.values():
+            # the guards of the state entered have not been tried on these readings
+            lanes.cols[col] = np.ones(len(lanes), dtype=bool)
         names = set(beams) | set(self.comp.regs) | {"heading", "odometer"}
         nar = narrow_guard(tr.guard, True, env, names)
         lanes, env = self.apply_narrow(lanes, env, nar, beams)
@@ -894,7 +1037,7 @@ class _Reach:
         n_steps = int(math.floor(cfg.t_max / cfg.dt + 1e-9))
         k = 0
         while len(lanes):
-            lanes, speed, steer = self.tick(lanes)
+            lanes, speed, steer = self.tick(lanes, k)
             final = np.isin(lanes.cols["st"], list(comp.finals))
             if final.any():
                 self.park(lanes.take(np.flatnonzero(final)))
