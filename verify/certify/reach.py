@@ -184,6 +184,13 @@ class _Lanes:
     def take(self, idx: NDArray[Any]) -> _Lanes:
         return _Lanes({k: v[idx] for k, v in self.cols.items()})
 
+    def pick(self, mask: BoolArray) -> _Lanes:
+        """The lanes of ``mask``; all of them without a copy of the columns (a new
+        dict of the same arrays: columns are replaced, never written in place)."""
+        if mask.all():
+            return _Lanes(dict(self.cols))
+        return self.take(np.flatnonzero(mask))
+
     def iv(self, name: str) -> Interval:
         return Interval(self.cols[name + "_lo"], self.cols[name + "_hi"])
 
@@ -197,6 +204,8 @@ class _Lanes:
         parts = [p for p in parts if len(p)]
         if not parts:
             raise ValueError("no lanes")
+        if len(parts) == 1:
+            return _Lanes(dict(parts[0].cols))
         keys = parts[0].cols.keys()
         return _Lanes({k: np.concatenate([p.cols[k] for p in parts]) for k in keys})
 
@@ -603,7 +612,8 @@ class _Reach:
             rb = geo.beam_range(ox, oy, phi + Interval.point(ang), edges)
             which, rd = geo.measure(rb, lm.range_min, lm.range_max, self.cfg.laser_abs,
                                     self.cfg.laser_rel)
-            sub = sub.take(which)
+            if which.size != len(sub) or (which != np.arange(len(sub))).any():
+                sub = sub.take(which)
             for suffix, val in (("_lo", rd.lo), ("_hi", rd.hi), ("_nan", rd.may_nan),
                                 ("_val", rd.may_val)):
                 sub.cols["b_" + b + suffix] = val
@@ -681,10 +691,13 @@ class _Reach:
             lanes.cols[col] = lanes.cols[col] | lanes.cols["fresh"]  # new readings
         env_all = self.env(lanes)
         parts: list[_Lanes] = []
-        for st in np.unique(lanes.cols["st"]):
-            idx = np.flatnonzero(lanes.cols["st"] == st)
-            cur = lanes.take(idx)
-            env = _take_env(env_all, idx)
+        states = np.unique(lanes.cols["st"])
+        for st in states:
+            if states.size == 1:
+                cur, env = lanes.pick(np.ones(len(lanes), dtype=bool)), dict(env_all)
+            else:
+                idx = np.flatnonzero(lanes.cols["st"] == st)
+                cur, env = lanes.take(idx), _take_env(env_all, idx)
             for tr, guard, assigns, beams, target in comp.trans[int(st)]:
                 if not len(cur):
                     break
@@ -717,9 +730,9 @@ class _Reach:
                     if len(firing):
                         parts.append(self.fire(firing, fenv, tr, guard, assigns, beams,
                                                target))
-                si = np.flatnonzero(stay)
-                cur = cur.take(si)
-                env = _take_env(env, si)
+                if not stay.all():
+                    si = np.flatnonzero(stay)
+                    cur, env = cur.take(si), _take_env(env, si)
                 if len(cur) and not any(cur.cols["b_" + b + "_nan"].any() for b in beams):
                     # the guard failed on present readings: narrow them (a reading is
                     # held until the next scan) and the registers
@@ -740,8 +753,7 @@ class _Reach:
             return lanes.take(np.zeros(0, dtype=np.intp)), none, none
         out = _Lanes.concat(parts)
         del out.cols["fresh"], out.cols["row"]
-        out = out.merge(self.cfg.per_group, comp.live, comp.regs,
-                                         self.cfg.per_pose)
+        out = out.merge(self.cfg.per_group, comp.live, comp.regs, self.cfg.per_pose)
         # the states entered read their outputs' and invariants' beams now
         out = self.read(out)
         speed, steer = self.outputs(out)
