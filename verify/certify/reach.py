@@ -237,6 +237,25 @@ class _Lanes:
         # one integer per (cell, phase, state), packed by the columns' own ranges
         n_ph, n_st = int(c["ph"].max()) + 1, int(st.max()) + 1
         key = (c["cell"].astype(np.int64) * n_ph + c["ph"]) * n_st + st
+        if "dirty" in c:
+            # only the groups a lane was added to since the last join need one: the
+            # others were joined then and have only moved since (joining is never
+            # needed for soundness, only for precision and the lanes' number)
+            dirty = c["dirty"]
+            in_dirty = np.isin(key, np.unique(key[dirty])) if dirty.any() else dirty
+            c["dirty"] = np.zeros(len(self), dtype=bool)
+            if not in_dirty.all():
+                if not in_dirty.any():
+                    return self
+                joined = self.take(np.flatnonzero(in_dirty))
+                del joined.cols["dirty"]
+                joined = joined.merge(per_group, live, regs_order, per_pose)
+                joined.cols["dirty"] = np.zeros(len(joined), dtype=bool)
+                return _Lanes.concat([self.take(np.flatnonzero(~in_dirty)), joined])
+            del c["dirty"]
+            out = self.merge(per_group, live, regs_order, per_pose)
+            out.cols["dirty"] = np.zeros(len(out), dtype=bool)
+            return out
         names = regs_order if regs_order is not None else sorted(
             k[2:-3] for k in c if k.startswith("r_") and k.endswith("_lo"))
         regs: list[NDArray[Any]] = []
@@ -515,6 +534,7 @@ class _Reach:
                 lanes.set_iv("sc_" + q, lanes.iv(q))
         for col in comp.held.values():
             cols[col] = np.ones(m, dtype=bool)
+        cols["dirty"] = np.ones(m, dtype=bool)  # added to its group since the last join
         return self.scan(lanes, np.asarray(ph == 0))
 
     def scan(self, lanes: _Lanes, mask: BoolArray) -> _Lanes:
@@ -614,6 +634,8 @@ class _Reach:
                                     self.cfg.laser_rel)
             if which.size != len(sub) or (which != np.arange(len(sub))).any():
                 sub = sub.take(which)
+                if "dirty" in sub.cols:  # split at a reading jump
+                    sub.cols["dirty"] = sub.cols["dirty"] | (np.bincount(which)[which] > 1)
             for suffix, val in (("_lo", rd.lo), ("_hi", rd.hi), ("_nan", rd.may_nan),
                                 ("_val", rd.may_val)):
                 sub.cols["b_" + b + suffix] = val
@@ -642,6 +664,8 @@ class _Reach:
         new_lo = np.where(j == 0, wlo, wlo + j * step - 1e-9 - 1e-12 * np.abs(wlo))
         new_hi = np.where(j == k - 1, whi, wlo + (j + 1) * step + 1e-9 + 1e-12 * np.abs(whi))
         w.cols[name + "_lo"], w.cols[name + "_hi"] = new_lo, new_hi
+        if "dirty" in w.cols:
+            w.cols["dirty"] = np.ones(len(w), dtype=bool)
         return _Lanes.concat([narrow, w]) if len(narrow) else w
 
     def env(self, lanes: _Lanes) -> dict[str, Interval]:
@@ -952,6 +976,7 @@ class _Reach:
             env[reg] = Interval(np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
             lanes.set_iv("r_" + reg, env[reg])
         lanes.cols["st"] = np.full(len(lanes), target, dtype=np.intp)
+        lanes.cols["dirty"] = np.ones(len(lanes), dtype=bool)
         return lanes
 
     def points(self, lanes: _Lanes, env: dict[str, Interval], name: str, beams: list[str],
@@ -1141,6 +1166,7 @@ class _Reach:
             # the scan period scan at the same steps from now on, and their lanes join
             # (phase 0 and phase `scan_steps` differed only by the scan at t = 0)
             lanes.cols["ph"] = lanes.cols["ph"] % self.steps
+            lanes.cols["dirty"] = np.ones(len(lanes), dtype=bool)
         # the end of the road: x > x_end ends the run "refused"
         past_may = lanes.cols["x_hi"] > self.x_end
         if past_may.any():
