@@ -146,6 +146,29 @@ def test_pose_cap_per_register_set_and_group_cap() -> None:
     assert both.cols["y_lo"].min() == 0.0 and both.cols["y_hi"].max() == 9.0
 
 
+def test_only_groups_with_a_new_lane_are_joined() -> None:
+    """Lanes carry a ``dirty`` flag (added to their group since the last join): a group
+    with none is left as it is, a group with one is joined as a whole, and every
+    lane comes out clean."""
+    n = 8
+    cell = np.repeat([0, 1], 4)
+    x = np.tile([0.0, 1.0, 2.0, 3.0], 2)
+    lanes = _lanes(x_lo=x, x_hi=x + 1.0, cell=cell)
+    lanes.cols["dirty"] = np.zeros(n, dtype=bool)
+    assert lanes.merge() is lanes  # nothing new anywhere: no work at all
+    lanes.cols["dirty"] = np.zeros(n, dtype=bool)
+    lanes.cols["dirty"][5] = True  # a lane new in cell 1 only
+    out = lanes.merge()
+    assert not out.cols["dirty"].any()
+    c = out.cols["cell"]
+    assert (c == 0).sum() == 4  # cell 0 untouched: its touching boxes stay apart
+    assert (c == 1).sum() == 1  # cell 1 joined into one hull
+    assert out.cols["x_lo"][c == 1][0] == 0.0 and out.cols["x_hi"][c == 1][0] == 4.0
+    # without the flag (tests, callers that do not track it) every group is joined
+    del lanes.cols["dirty"]
+    assert len(lanes.merge()) == 2
+
+
 class _Recording(_Reach):
     """The reach, keeping the lanes after every controller tick (for containment)."""
 
