@@ -253,9 +253,9 @@ class _Lanes:
                 joined.cols["dirty"] = np.zeros(len(joined), dtype=bool)
                 return _Lanes.concat([self.take(np.flatnonzero(~in_dirty)), joined])
             del c["dirty"]
-            out = self.merge(per_group, live, regs_order, per_pose)
-            out.cols["dirty"] = np.zeros(len(out), dtype=bool)
-            return out
+            whole = self.merge(per_group, live, regs_order, per_pose)
+            whole.cols["dirty"] = np.zeros(len(whole), dtype=bool)
+            return whole
         names = regs_order if regs_order is not None else sorted(
             k[2:-3] for k in c if k.startswith("r_") and k.endswith("_lo"))
         regs: list[NDArray[Any]] = []
