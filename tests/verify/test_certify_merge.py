@@ -176,7 +176,7 @@ class _Recording(_Reach):
         super().__init__(*a, **k)
         self.after: list[dict[str, Any]] = []
 
-    def tick(self, lanes: _Lanes, k: int = -1) -> tuple[_Lanes, Interval, Interval]:
+    def tick(self, lanes: _Lanes, k: int) -> tuple[_Lanes, Interval, Interval]:
         out, speed, steer = super().tick(lanes, k)
         c = out.cols
         self.after.append({k: c[k].copy() for k in ("cell", "st", "x_lo", "x_hi", "y_lo",
@@ -277,3 +277,22 @@ def test_a_beam_read_by_an_invariant_only_is_read() -> None:
     assert "SF2" in comp.beams
     assert comp.use[comp.code["ARC1"], comp.beams.index("SF2")]
     assert not comp.use[comp.code["SEARCH"], comp.beams.index("SF2")]
+
+
+def test_a_tick_whose_firing_lanes_all_vanish_ends_the_lanes() -> None:
+    """Every lane fires and the firing part loses every lane (as when no value of a
+    latched reading satisfies the guard): the tick returns no lanes instead of
+    failing on an empty join."""
+    t = load("paper")
+    comp = _Compiled(t)
+    one = Interval.of(np.array([60.0]), np.array([61.0]))
+    r = _Reach(comp, one, Interval.of(np.array([900.0]), np.array([901.0])),
+               Interval.of(np.array([240.0]), np.array([240.0])), ReachConfig())
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        lanes = r.initial()
+        # PLAN fires S3.go (R >= R_min) at once on a radius well above R_min
+        lanes.cols["st"][:] = comp.code["PLAN"]
+        lanes.set_iv("r_R", Interval.of(np.full(len(lanes), 5000.0), np.full(len(lanes), 5000.0)))
+        r.fire = lambda lanes, *a: lanes.take(np.zeros(0, dtype=np.intp))  # type: ignore[method-assign]
+        out, speed, steer = r.tick(lanes, 0)
+    assert len(out) == 0 and speed.lo.size == 0 and steer.lo.size == 0

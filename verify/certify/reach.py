@@ -210,8 +210,7 @@ class _Lanes:
         return _Lanes({k: np.concatenate([p.cols[k] for p in parts]) for k in keys})
 
     def merge(self, per_group: int = 0, live: BoolArray | None = None,
-              regs_order: list[str] | None = None, per_pose: int = 0,
-              use: BoolArray | None = None, beams: list[str] | None = None) -> _Lanes:
+              regs_order: list[str] | None = None, per_pose: int = 0) -> _Lanes:
         """Join lanes that hold runs of the same cell, phase and state where their hull
         loses (almost) nothing.
 
@@ -264,17 +263,6 @@ class _Lanes:
                 col = c["r_" + reg + side]
                 regs.append(col if live is None else np.where(live[st, j], col, 0.0))
         pose = [c[k] for k in ("y_lo", "y_hi", "phi_lo", "phi_hi", "s_lo", "s_hi")]
-        if use is not None and beams:
-            # a held reading that the state reads keeps lanes apart: it was enclosed
-            # over the lane's own box, or narrowed by a guard, and a hull of two would
-            # lose what it decided (the slices of a lane that did not fire would fire
-            # on the hull of their readings)
-            for j, b in enumerate(beams):
-                held = use[st, j] & ~c["b_" + b + "_pend"]
-                for side in ("_lo", "_hi"):
-                    pose.append(np.where(held, c["b_" + b + side], 0.0))
-                for flag in ("_nan", "_val"):
-                    pose.append(held & c["b_" + b + flag])
         order = np.lexsort([c["x_lo"], *pose[::-1], *regs[::-1], key])
         ks = key[order]
         new_key = np.r_[True, ks[1:] != ks[:-1]]
@@ -701,9 +689,10 @@ class _Reach:
         return Interval(np.nextafter(s.lo - e, -np.inf), np.nextafter(s.hi + e, np.inf))
 
     # -- one controller tick ------------------------------------------------
-    def tick(self, lanes: _Lanes, k: int = -1) -> tuple[_Lanes, Interval, Interval]:
-        """Fire the transitions at step ``k`` (the steps moved so far: -1, no lane
-        scanned just before); returns the successor lanes and their commands."""
+    def tick(self, lanes: _Lanes, k: int) -> tuple[_Lanes, Interval, Interval]:
+        """Fire the transitions at step ``k`` (the steps moved so far: the lanes
+        scanned at the end of the last step are told by it); returns the successor
+        lanes and their commands."""
         comp, f = self.comp, self.facts
         lanes = self.read(lanes)  # the pending readings this tick's guards read
         ph = lanes.cols["ph"]
@@ -772,6 +761,7 @@ class _Reach:
                         env = self.env(cur)
             if len(cur):
                 parts.append(cur)
+        parts = [p for p in parts if len(p)]  # a firing part may have lost every lane
         if not parts:
             none = Interval.point(np.zeros(0))
             return lanes.take(np.zeros(0, dtype=np.intp)), none, none
