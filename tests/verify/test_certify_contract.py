@@ -171,3 +171,48 @@ def test_wide_cell_of_corrected_is_proved_centred() -> None:
         out = simulate(t, sc, record=False)
         assert out.kind == "parked"
         assert lo <= out.metrics.centring_error <= hi
+
+
+def test_a_reading_outside_its_declared_range_is_no_reading() -> None:
+    """An edited table declares SF1 within [20, 400] mm: the engine takes a reading
+    beyond it as no reading, so the gap (SF1 about 500 mm into it) is never seen and
+    the car drives on and refuses. The certificate must follow that (it took the
+    reading as a value and had the car park)."""
+    from pathlib import Path
+
+    from baliza.rules import bundled_tables, load_text
+
+    text = Path(bundled_tables()["paper"]).read_text(encoding="utf-8")
+    old = 'SF1: {range: [20, 4000], unit: mm'
+    assert old in text
+    t = load_text(text.replace(old, 'SF1: {range: [20, 400], unit: mm', 1), "narrow-sf1.yaml")
+    cell = (60.0, 61.25, 905.0, 906.25)
+    out = simulate(t, Scenario(60.5, 905.5, world={"start_offset": 240.0}), record=False)
+    assert out.kind == "refused"
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        f = reach(t, Interval.of(np.array([cell[0]]), np.array([cell[1]])),
+                  Interval.of(np.array([cell[2]]), np.array([cell[3]])),
+                  Interval.of(np.array([239.0]), np.array([241.0])), ReachConfig())
+    assert bool(f.may_refused[0]) and not bool(f.may_parked[0])
+    assert not bool(f.may_collide[0]) and not bool(f.may_error[0])
+
+
+def test_an_odometer_that_may_leave_its_declared_range_is_not_followed() -> None:
+    """The odometer declared within [-1000000, 500] mm: past 500 mm the engine has no
+    odometer reading (the gap's measure is then never taken). The reach does not
+    follow that case: the cell is marked as possibly erring, with a note, never
+    decided."""
+    from pathlib import Path
+
+    from baliza.rules import bundled_tables, load_text
+
+    text = Path(bundled_tables()["paper"]).read_text(encoding="utf-8")
+    old = "    range: [-1000000, 1000000]\n    unit: mm\n    max_step: 50"
+    assert old in text
+    t = load_text(text.replace(old, old.replace("1000000]", "500]"), 1), "short-odo.yaml")
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        f = reach(t, Interval.of(np.array([60.0]), np.array([61.25])),
+                  Interval.of(np.array([905.0]), np.array([906.25])),
+                  Interval.of(np.array([239.0]), np.array([241.0])), ReachConfig())
+    assert bool(f.may_error[0])
+    assert any("odometer may leave its declared range" in n for n in f.notes)

@@ -310,6 +310,8 @@ class _Compiled:
         unknown = inputs - set(BEAMS) - {"heading", "odometer"}
         if unknown:
             raise ValueError(f"the certificate knows no input {', '.join(sorted(unknown))}")
+        # an input outside its declared range is no reading for the engine
+        self.domain = {i.name: (float(i.lo), float(i.hi)) for i in table.inputs}
         state_reads = {s.name: _state_reads(table, s.name) for s in table.states}
         read = set().union(*state_reads.values())
         self.beams = [b for b in BEAMS if b in read and b in inputs]
@@ -333,6 +335,10 @@ class _Compiled:
         # the beams a lane in each state reads
         self.use = np.array([[b in state_reads[name] for b in self.beams] for name in self.states],
                             dtype=bool).reshape(len(self.states), len(self.beams))
+        # per state: does it read the compass / the odometer (outside their declared
+        # ranges they would be no reading, which the reach does not follow)
+        self.reads_input = {n: np.array([n in state_reads[name] for name in self.states])
+                            for n in ("heading", "odometer") if n in self.domain}
         # per transition: the integer inputs its assignments read, split per value when
         # it fires (:meth:`_Reach.fire`): the odometer, then its beams in table order
         self.split_inputs: dict[str, list[str]] = {}
@@ -624,8 +630,14 @@ class _Reach:
                 sub = sub.take(which)
                 if "dirty" in sub.cols:  # split at a reading jump
                     sub.cols["dirty"] = sub.cols["dirty"] | (np.bincount(which)[which] > 1)
-            for suffix, val in (("_lo", rd.lo), ("_hi", rd.hi), ("_nan", rd.may_nan),
-                                ("_val", rd.may_val)):
+            # a reading outside the input's declared range is no reading (the engine)
+            dlo, dhi = self.comp.domain[b]
+            inside = rd.may_val & (rd.hi >= dlo) & (rd.lo <= dhi)
+            may_nan = rd.may_nan | (rd.may_val & ((rd.lo < dlo) | (rd.hi > dhi)))
+            r_lo = np.where(inside, np.maximum(rd.lo, dlo), dlo)
+            r_hi = np.where(inside, np.minimum(rd.hi, dhi), dlo)
+            for suffix, val in (("_lo", r_lo), ("_hi", r_hi), ("_nan", may_nan),
+                                ("_val", inside)):
                 sub.cols["b_" + b + suffix] = val
             sub.cols["b_" + b + "_pend"] = np.zeros(len(sub), dtype=bool)
             if keep is not None and len(keep):
@@ -703,6 +715,16 @@ class _Reach:
         for col in comp.held.values():
             lanes.cols[col] = lanes.cols[col] | lanes.cols["fresh"]  # new readings
         env_all = self.env(lanes)
+        for name, reads in comp.reads_input.items():
+            lo, hi = comp.domain[name]
+            v = env_all[name]
+            outside = ((v.lo < lo) | (v.hi > hi)) & reads[lanes.cols["st"]]
+            if outside.any():
+                # no reading in the engine: the reach does not follow that case
+                f.may_error[lanes.cols["cell"][outside]] = True
+                note = f"{name} may leave its declared range [{lo:g}, {hi:g}]"
+                if note not in f.notes:
+                    f.notes.append(note)
         parts: list[_Lanes] = []
         states = np.unique(lanes.cols["st"])
         for st in states:
