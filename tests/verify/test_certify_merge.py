@@ -242,15 +242,22 @@ def test_every_tick_lies_in_a_lane_under_bounded_errors() -> None:
     assert _contained("paper", [(60.0, 61.25, 905.0, 906.25)], cfg, 4, faults) > 4 * 1000
 
 
+def _one_cell(table: Any) -> tuple[_Compiled, _Reach]:
+    """The reach of one noise-free cell: d in [60, 61] mm, p in [900, 901] mm, the
+    start at 240 mm."""
+    comp = _Compiled(table)
+    r = _Reach(comp, Interval.of(np.array([60.0]), np.array([61.0])),
+               Interval.of(np.array([900.0]), np.array([901.0])),
+               Interval.of(np.array([240.0]), np.array([240.0])), ReachConfig())
+    return comp, r
+
+
 def test_commands_are_intervals_over_the_registers() -> None:
     """ARC1 steers by ``-atan(l / R)``: over R in [700, 800] mm the steering command is
     the interval between the two ends (a regression: the lower bound was overwritten
     by the upper one, so every lane steered by one value)."""
     t = load("corrected")
-    comp = _Compiled(t)
-    one = Interval.of(np.array([60.0]), np.array([61.0]))
-    r = _Reach(comp, one, Interval.of(np.array([900.0]), np.array([901.0])),
-               Interval.of(np.array([240.0]), np.array([240.0])), ReachConfig())
+    comp, r = _one_cell(t)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         lanes = r.initial()
     lanes.cols["st"][:] = comp.code["ARC1"]
@@ -283,11 +290,7 @@ def test_a_tick_whose_firing_lanes_all_vanish_ends_the_lanes() -> None:
     """Every lane fires and the firing part loses every lane (as when no value of a
     latched reading satisfies the guard): the tick returns no lanes instead of
     failing on an empty join."""
-    t = load("paper")
-    comp = _Compiled(t)
-    one = Interval.of(np.array([60.0]), np.array([61.0]))
-    r = _Reach(comp, one, Interval.of(np.array([900.0]), np.array([901.0])),
-               Interval.of(np.array([240.0]), np.array([240.0])), ReachConfig())
+    comp, r = _one_cell(load("paper"))
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         lanes = r.initial()
         # PLAN fires S3.go (R >= R_min) at once on a radius well above R_min
