@@ -8,7 +8,7 @@ every internal error (exit 4) or exit 2 without a ``FILE:LINE:COL`` line. Exit 1
 when there is any.
 
 Usage: ``python benchmarks/bench_mutants.py [--per-table 100] [--seed 1]
-[--commands validate,check,sim,verify,sweep,search]``
+[--commands validate,check,sim,verify,sweep,search,certify]``
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ COMMANDS = {
                "--timeout", "10", "--format", "json"],
     "sweep": ["--d", "45:90:2", "--p", "800:900:2", "--workers", "1", "--quiet", "--t-max", "60"],
     "search": ["--budget", "3", "--shrink-budget", "0", "--t-max", "60", "--json"],
+    "certify": ["--d", "60:62.5", "--p", "900:902.5", "--workers", "1", "--json"],
 }
 
 

@@ -130,8 +130,8 @@ SLOW = _sample(2, 4)
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", SLOW, ids=_ids(SLOW))
-def test_verify_sweep_search(case: tuple[str, Mutant], files: dict[int, Path],
-                             capsys: pytest.CaptureFixture[str]) -> None:
+def test_verify_sweep_search_certify(case: tuple[str, Mutant], files: dict[int, Path],
+                                     capsys: pytest.CaptureFixture[str]) -> None:
     path = files[id(case[1])]
     _judge(["verify", str(path), "--search-budget", "2", "--rlimit", "300000", "--depth", "4",
             "--induction", "1", "--timeout", "10"], path, capsys, {0, 1, 2, 3})
@@ -139,3 +139,5 @@ def test_verify_sweep_search(case: tuple[str, Mutant], files: dict[int, Path],
             "--quiet", "--t-max", "60"], path, capsys, {0, 2})
     _judge(["search", str(path), "--budget", "3", "--shrink-budget", "0", "--t-max", "60"],
            path, capsys, {0, 1, 2})
+    _judge(["certify", str(path), "--d", "60:62.5", "--p", "900:902.5", "--workers", "1",
+            "--json"], path, capsys, {0, 1, 2, 3})

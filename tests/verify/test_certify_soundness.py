@@ -1,21 +1,27 @@
 """The certificate against the reference simulator: thousands of random runs inside the
 decided cells (random d, p, start position and scan phase) end as their cell's verdict
-says, and every counterexample replays. A seeded sample; ``benchmarks/bench_certify.py``
-runs the big one."""
+says, and every counterexample replays, on the bundled tables and on seeded mutants of
+them. A seeded sample; ``benchmarks/bench_certify.py`` runs the big one (and
+``benchmarks/bench_mutants.py`` the certificate on the whole mutation corpus)."""
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from baliza.rules import load
+from baliza.fsm.engine import TableController
+from baliza.rules import RuleError, RuleErrors, bundled_tables, load, load_text
+from baliza.rules.model import Table
+from baliza.rules.mutate import mutants
 from baliza.sim.batch_result import KIND_NAMES
 from baliza.verify.certify.cells import (
     CellVerdict,
     CertifyResult,
     CertifySpec,
+    _broken_invariant,
     certify,
     spread_boxes,
     witness_errors,
@@ -59,9 +65,10 @@ BOXES = [(60.0, 62.5, 700.0, 702.5), (60.0, 62.5, 702.5, 705.0),
          (60.0, 62.5, 900.0, 902.5), (62.5, 65.0, 900.0, 902.5)]
 
 
-def _runs_agree(cells: list[CellVerdict], spec: CertifySpec, n: int, seed: int) -> None:
-    """``n`` batch-kernel runs at random points, starts and phases of the decided
-    ``cells``, each ending as its cell's verdict allows."""
+def _runs_agree(cells: list[CellVerdict], spec: CertifySpec, n: int, seed: int,
+                table: Table | None = None) -> None:
+    """``n`` batch-kernel runs of ``table`` (default ``paper``) at random points, starts
+    and phases of the decided ``cells``, each ending as its cell's verdict allows."""
     decided = [c for c in cells if c.verdict in ALLOWED]
     rng = np.random.default_rng(seed)
     scs, owner = [], []
@@ -72,7 +79,8 @@ def _runs_agree(cells: list[CellVerdict], spec: CertifySpec, n: int, seed: int) 
                             world={"start_offset": float(rng.uniform(*spec.start))},
                             scan_phase=_phase(rng)))
         owner.append(cell)
-    run = simulate_batch(load("paper"), scs, track_clearance=False)
+    run = simulate_batch(table if table is not None else load("paper"), scs,
+                         track_clearance=False)
     res = run.result
     bad = []
     for i, (sc, cell) in enumerate(zip(scs, owner, strict=True)):
@@ -166,3 +174,73 @@ def test_spread_boxes_inside_the_domain() -> None:
             assert 39.0 <= d0 < d1 <= 104.0 and 688.4 <= p0 < p1 <= 960.0
             assert d1 - d0 == pytest.approx(2.5) and p1 - p0 == pytest.approx(2.5)
     assert spread_boxes(spec, 0) == []
+
+
+def _mutant_sample(k: int, seed: int) -> list[tuple[str, str]]:
+    """``k`` seeded mutants of the bundled tables (``rules.mutate``, 20 per table) that
+    load: ``(id, text)``."""
+    import random
+
+    pool = []
+    for name, path in sorted(bundled_tables().items()):
+        text = Path(path).read_text(encoding="utf-8")
+        for i, m in enumerate(mutants(text, 20, seed=seed)):
+            try:
+                load_text(m.text, f"{name}-{i}.yaml")
+            except (RuleError, RuleErrors):
+                continue
+            pool.append((f"{name}-{i}-{m.operator}-line{m.line}", m.text))
+    return random.Random(seed).sample(pool, k)
+
+
+def _mutant(table: str, operator: str, line: int) -> tuple[str, str]:
+    """The mutant of the test corpus (100 per table, seed 1) made by ``operator`` at
+    ``line``."""
+    text = Path(bundled_tables()[table]).read_text(encoding="utf-8")
+    (m,) = [m for m in mutants(text, 100, seed=1) if (m.operator, m.line) == (operator, line)]
+    return f"{table}-{operator}-line{line}", m.text
+
+
+#: a random sample, and a mutant whose parking cell is violated: corrected with the
+#: invariant ``parked-stopped`` read as ``speed == (-1)``
+MUTANTS = _mutant_sample(3, 7) + [_mutant("corrected", "perturb-number", 194)]
+VIOLATED = {MUTANTS[-1][0]}
+#: one cell that refuses and one that parks on the bundled tables (d = 60 mm)
+MUTANT_BOXES = [(60.0, 62.5, 700.0, 702.5), (60.0, 62.5, 900.0, 902.5)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("ident", "text"), MUTANTS, ids=[m[0] for m in MUTANTS])
+def test_certificates_of_mutants_agree_with_their_runs(ident: str, text: str,
+                                                        tmp_path: Path) -> None:
+    """On tables we did not write (seeded mutants: operators swapped, numbers perturbed,
+    transitions deleted, ...): every decided cell agrees with 300 batch-kernel runs
+    of the mutant, and every violated cell's witness ends so again in the reference
+    simulator."""
+    path = tmp_path / f"{ident}.yaml"
+    path.write_text(text, encoding="utf-8")
+    table = load_text(text, str(path))
+    spec = CertifySpec(str(path), (60.0, 62.5), (700.0, 902.5), cell=2.5, min_cell=2.5,
+                       witness_runs=4, chunk=len(MUTANT_BOXES))
+    try:
+        cells = certify(spec, table, boxes=MUTANT_BOXES).cells
+    except ValueError as exc:  # an input the certificate knows nothing of
+        assert "knows no input" in str(exc)
+        return
+    assert len(cells) == len(MUTANT_BOXES)
+    if ident in VIOLATED:
+        assert any(c.verdict == "violated" for c in cells), [c.reason for c in cells]
+    if any(c.verdict in ALLOWED for c in cells):
+        _runs_agree(cells, spec, 300, seed=17, table=table)
+    for c in cells:
+        if c.verdict == "violated":
+            w = c.witness
+            assert w is not None
+            sc = Scenario(w["d_mm"], w["p_mm"], world={"start_offset": w["start_offset_mm"]},
+                          scan_phase=w["scan_phase_s"])
+            ctrl = TableController(table, record=True)
+            out = simulate(table, sc, record=False, controller=ctrl)
+            if "invariant" in w:
+                assert _broken_invariant(table, ctrl) == (w["invariant"], w["invariant_time_s"])
+            else:
+                assert out.kind == w["outcome"], (w, out.kind)
