@@ -176,7 +176,13 @@ def _dask(scheduler: str | None, workers: int, connect_timeout: float) -> Any:
 
 def cmd_certify(args: argparse.Namespace) -> int:
     from baliza.rules import load
-    from baliza.verify.certify.cells import CertifySpec, certify, default_domain, local_runner
+    from baliza.verify.certify.cells import (
+        CertifySpec,
+        certify,
+        default_domain,
+        grid_size,
+        local_runner,
+    )
     from baliza.verify.progress import Progress, showing
 
     d, p, start = _check(args)
@@ -201,6 +207,12 @@ def cmd_certify(args: argparse.Namespace) -> int:
                                                  math.radians(heading_deg[1])),
                        laser_abs=errors["laser_abs"], laser_rel=errors["laser_rel"],
                        compass=errors["compass"], odometer_rel=errors["odometer_rel"])
+    if grid_size(spec) > spec.budget:  # what certify() refuses, in the options' words
+        from baliza.main import UsageError
+
+        raise UsageError(f"--cell {args.cell:g} cuts the domain into {grid_size(spec)} "
+                         f"cells, more than --budget {spec.budget} analysed cells: raise "
+                         "--budget or --cell")
     runner = (_dask(args.scheduler, workers, args.connect_timeout) if args.backend == "dask"
               else local_runner(workers))
     with showing(Progress(sys.stderr)):

@@ -23,6 +23,7 @@ from baliza.verify.certify.cells import (
     analyse_chunk,
     certify,
     classify,
+    grid_size,
     phase_seconds,
     split,
 )
@@ -230,9 +231,23 @@ def test_cli_certify_json_sarif_plot(tmp_path: Path, capsys: pytest.CaptureFixtu
                                   ["--laser-error", "10,1.5"], ["--laser-error", "-1"],
                                   ["--compass-error", "-0.5"], ["--odometer-error", "nan"],
                                   ["--start-heading=-50:0"], ["--start-lateral=3:1"],
-                                  ["--start-lateral", "a:b"]])
+                                  ["--start-lateral", "a:b"],
+                                  ["--cell", "0.0001", "--min-cell", "0.0001", "--budget", "3"]])
 def test_cli_certify_bad_options_exit_2(argv: list[str]) -> None:
     assert main(["certify", "paper", *argv]) == 2
+
+
+def test_a_grid_beyond_the_budget_is_refused_before_it_is_built(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """A cell of 0.1 um over the paper domain is 1.8e12 first cells: refused with the
+    count, instead of listing them (which exhausted the memory)."""
+    assert main(["certify", "paper", "--cell", "0.0001", "--min-cell", "0.0001"]) == 2
+    err = capsys.readouterr().err
+    assert "cuts the domain into 17" in err and "--budget 5000" in err
+    spec = CertifySpec("paper", (60.0, 65.0), (900.0, 905.0), budget=3)
+    assert grid_size(spec) == 4
+    with pytest.raises(ValueError, match="4 cells, more than the budget of 3"):
+        certify(spec, load("paper"))
 
 
 def test_narrowing_is_exact_at_a_comparison_and_slack_below_a_sum() -> None:

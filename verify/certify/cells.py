@@ -336,13 +336,38 @@ def split(box: Box, min_cell: float) -> list[Box]:
     return [(a, b, c, e) for a, b in dd for c, e in pp]
 
 
+def _cells_along(spec: CertifySpec, lo: float, hi: float) -> int:
+    return max(1, math.ceil((hi - lo) / spec.cell - 1e-9))
+
+
+def grid_size(spec: CertifySpec) -> int:
+    """How many first cells :func:`grid` makes (without making them).
+
+    >>> grid_size(CertifySpec("paper", (39.0, 104.0), (700.0, 960.0)))
+    2704
+    """
+    return _cells_along(spec, *spec.d) * _cells_along(spec, *spec.p)
+
+
+def check_grid(spec: CertifySpec) -> None:
+    """Raise ``ValueError`` when the first cells alone exceed the budget: every one of
+    them is analysed before any verdict, so the excess could only be ``unknown`` (and a
+    tiny ``cell`` would exhaust the memory listing them)."""
+    n = grid_size(spec)
+    if n > spec.budget:
+        raise ValueError(f"a cell of {spec.cell:g} mm cuts the domain into {n} cells, more "
+                         f"than the budget of {spec.budget} analysed cells: raise the "
+                         "budget or the cell")
+
+
 def grid(spec: CertifySpec) -> list[Box]:
     """The first cells: squares of ``spec.cell`` over the domain (the last ones clipped)."""
 
     def edges(lo: float, hi: float) -> list[float]:
-        n = max(1, math.ceil((hi - lo) / spec.cell - 1e-9))
+        n = _cells_along(spec, lo, hi)
         return [lo + i * spec.cell for i in range(n)] + [hi]
 
+    check_grid(spec)
     de, pe = edges(*spec.d), edges(*spec.p)
     return [(de[i], de[i + 1], pe[j], pe[j + 1])
             for i in range(len(de) - 1) for j in range(len(pe) - 1)]
