@@ -237,6 +237,33 @@ def test_cli_certify_bad_options_exit_2(argv: list[str]) -> None:
     assert main(["certify", "paper", *argv]) == 2
 
 
+def test_an_input_the_simulator_does_not_provide_is_a_replayed_violation(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A table declaring an input besides the six beams, the compass and the odometer
+    is valid, but the engine fails on the first tick of every run (no reading for it):
+    every cell is violated, without splitting, with a replayed controller error (it
+    was an internal error, exit 4)."""
+    text = Path(bundled_tables()["paper"]).read_text(encoding="utf-8")
+    assert "\ninputs:\n" in text
+    text = text.replace("\ninputs:\n", "\ninputs:\n  SX9: {range: [20, 4000], unit: mm}\n", 1)
+    path = tmp_path / "extra-input.yaml"
+    path.write_text(text, encoding="utf-8")
+    table = load_text(text, str(path))
+    spec = CertifySpec(str(path), (60.0, 62.5), (900.0, 905.0), cell=2.5, min_cell=1.25,
+                       witness_runs=2)
+    res = certify(spec, table)
+    assert res.analysed == 2 and [c.verdict for c in res.cells] == ["violated"] * 2
+    w = res.cells[0].witness
+    assert w is not None and w["outcome"] == "controller_error"
+    assert "missing input 'SX9'" in w["error"] and "SX9" in res.cells[0].reason
+    sc = Scenario(w["d_mm"], w["p_mm"], world={"start_offset": w["start_offset_mm"]},
+                  scan_phase=w["scan_phase_s"])
+    assert simulate(table, sc, record=False).kind == "controller_error"
+    assert main(["certify", str(path), "--d", "60:62.5", "--p", "900:902.5",
+                 "--workers", "1"]) == 1
+    assert "replay: baliza sim" in capsys.readouterr().out
+
+
 def test_a_grid_beyond_the_budget_is_refused_before_it_is_built(
         capsys: pytest.CaptureFixture[str]) -> None:
     """A cell of 0.1 um over the paper domain is 1.8e12 first cells: refused with the

@@ -222,11 +222,7 @@ def test_certificates_of_mutants_agree_with_their_runs(ident: str, text: str,
     table = load_text(text, str(path))
     spec = CertifySpec(str(path), (60.0, 62.5), (700.0, 902.5), cell=2.5, min_cell=2.5,
                        witness_runs=4, chunk=len(MUTANT_BOXES))
-    try:
-        cells = certify(spec, table, boxes=MUTANT_BOXES).cells
-    except ValueError as exc:  # an input the certificate knows nothing of
-        assert "knows no input" in str(exc)
-        return
+    cells = certify(spec, table, boxes=MUTANT_BOXES).cells
     assert len(cells) == len(MUTANT_BOXES)
     if ident in VIOLATED:
         assert any(c.verdict == "violated" for c in cells), [c.reason for c in cells]

@@ -274,7 +274,7 @@ def _facts_row(f: CellFacts, i: int) -> dict[str, Any]:
                     for k in f.metric_lo},
         "contact": [k for k, v in f.contact.items() if v[i]],
         "invariant": [k for k, v in f.invariant.items() if v[i]],
-        "stopped": bool(f.stopped[i]),
+        "stopped": bool(f.stopped[i]), "must_error": bool(f.must_error[i]),
         "notes": list(f.notes),
     }
 
@@ -287,6 +287,8 @@ def classify(row: dict[str, Any], table: Table) -> tuple[str | None, str, bool]:
     if row["gave_up"]:
         return None, "the reach gave up (too many branches: " + "; ".join(row["notes"]) + ")", \
             True
+    if row["must_error"]:  # every run errs: a witness, not a split, decides it
+        return None, "a controller error in every run: " + "; ".join(row["notes"]), False
     if row["collide"] or row["error"] or row["invariant"]:
         what = []
         if row["collide"]:

@@ -157,6 +157,8 @@ class CellFacts:
     invariant: dict[str, BoolArray] = field(default_factory=dict)
     stopped: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     notes: list[str] = field(default_factory=list)
+    #: every run of the cell errs (not only may): splitting it cannot help
+    must_error: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     @staticmethod
     def empty(n: int, criteria: list[str]) -> CellFacts:
@@ -168,7 +170,7 @@ class CellFacts:
             {m: np.full(n, np.inf) for m in METRICS},
             {m: np.full(n, -np.inf) for m in METRICS},
             {o: z.copy() for o in OBSTACLES},
-            stopped=z.copy(),
+            stopped=z.copy(), must_error=z.copy(),
         )
 
 
@@ -307,9 +309,9 @@ class _Compiled:
         self.finals = {self.code[s.name] for s in table.states if s.final}
         self.regs = [r.name for r in table.registers]
         inputs = {i.name for i in table.inputs}
-        unknown = inputs - set(BEAMS) - {"heading", "odometer"}
-        if unknown:
-            raise ValueError(f"the certificate knows no input {', '.join(sorted(unknown))}")
+        #: inputs the simulator does not provide (it reads the six beams, the compass
+        #: and the odometer): the engine fails on the first tick of every run
+        self.unprovided = sorted(inputs - set(BEAMS) - {"heading", "odometer"})
         # an input outside its declared range is no reading for the engine
         self.domain = {i.name: (float(i.lo), float(i.hi)) for i in table.inputs}
         state_reads = {s.name: _state_reads(table, s.name) for s in table.states}
@@ -454,6 +456,13 @@ def reach(table: Table, d: Interval, p: Interval, start: Interval,
     """
     cfg = cfg if cfg is not None else ReachConfig()
     comp = _Compiled(table)
+    if comp.unprovided:
+        facts = CellFacts.empty(int(np.asarray(d.lo).shape[0]), [c for c, _ in comp.criteria])
+        facts.may_error[:] = facts.must_error[:] = True
+        facts.notes.append(f"the table declares input {', '.join(comp.unprovided)}, which the "
+                           "simulator does not provide: the engine fails on the first tick "
+                           "of every run with a missing input")
+        return facts
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         # infinite bounds are part of the arithmetic (a possibly parallel beam)
         return _Reach(comp, d, p, start, cfg, lateral, heading, stop_mixed).run()
