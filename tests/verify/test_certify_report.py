@@ -46,13 +46,18 @@ def test_edges_per_strip_against_p_star() -> None:
 
 
 def test_no_edge_where_a_strip_never_parks() -> None:
-    """A strip whose top cell is unknown has no park edge: NaN, and "none" in words."""
+    """A strip whose top cell is unknown has no park edge: NaN, and said so in words."""
     cells = [(60.0, 65.0, 780.0, 800.0, "refuses"), (60.0, 65.0, 800.0, 830.0, "unknown")]
     t = tightness(_result(cells), load("paper"))
     assert t.strips[0].refuses_to == 800.0 and math.isnan(t.strips[0].parks_from)
     assert math.isnan(t.strips[0].parks_to)
     assert math.isnan(t.parks_above) and math.isnan(t.band)
-    assert "parks from p*(d) none" in summary(_result(cells), load("paper"))
+    text = summary(_result(cells), load("paper"))
+    assert "edge: no strip parks, refuses up to p*(d) " in text and "band" not in text
+    two = [(60.0, 62.5, 780.0, 800.0, "refuses"), (60.0, 62.5, 800.0, 830.0, "parks"),
+           (62.5, 65.0, 780.0, 830.0, "violated")]
+    text = summary(_result(two), load("paper"))
+    assert "parks in 1 of 2 strips only" in text and "refuses in 1 of 2 strips only" in text
 
 
 def test_parking_run_below_a_violated_top() -> None:

@@ -101,12 +101,24 @@ def tightness_text(t: Tightness) -> str:
     def mm(v: float) -> str:
         return "none" if math.isnan(v) else f"{v:+.1f} mm"
 
-    up = ("" if t.to_top == len(t.strips) else
+    n = len(t.strips)
+
+    def some(what: str, have: int) -> str:
+        return (f"no strip {what}" if have == 0 else
+                f"{what} in {have} of {n} strips only (no edge common to all)")
+
+    n_park = sum(1 for s in t.strips if not math.isnan(s.parks_from))
+    n_ref = sum(1 for s in t.strips if not math.isnan(s.refuses_to))
+    parts = [f"parks from p*(d) {mm(t.parks_above)}" if n_park == n and n
+             else some("parks", n_park),
+             f"refuses up to p*(d) {mm(-t.refuses_below)}" if n_ref == n and n
+             else some("refuses", n_ref)]
+    if not math.isnan(t.band):
+        parts.append(f"band at most {mm(t.band).lstrip('+')} wide")
+    up = ("" if t.to_top == n or n_park == 0 else
           f" (to the top of p in {t.to_top} of them, the others up to a cell that does not"
           " park)")
-    return (f"edge: parks from p*(d) {mm(t.parks_above)}, refuses up to p*(d) "
-            f"{mm(-t.refuses_below)}, band at most {mm(t.band).lstrip('+')} wide "
-            f"({len(t.strips)} strips of d{up}; p* at their ends and middles)")
+    return f"edge: {', '.join(parts)} ({n} strips of d{up}; p* at their ends and middles)"
 
 
 def uncertainty_text(s: CertifySpec) -> str:
