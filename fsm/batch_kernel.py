@@ -227,11 +227,19 @@ class BatchKernel:
         StepOutput
         """
         n = bs.n
-        inputs = self._inputs(readings, n)
         running = bs.status == RUNNING
         source = bs.state.copy()
         fired = np.full(n, NONE, dtype=np.int64)
         failed = np.zeros(n, dtype=bool)
+        if any(name not in readings for name in self.input_names):
+            # a declared input the sensors do not provide: the reference engine fails
+            # the tick (ValueError, a controller error of the run), so does every lane
+            failed[running] = True
+            nan = np.full(n, np.nan)
+            self._end_tick(bs, source, nan.copy(), nan.copy(), fired, failed,
+                           np.zeros(n, dtype=bool))
+            return StepOutput(nan.copy(), nan.copy(), fired, failed, np.zeros(n, dtype=bool))
+        inputs = self._inputs(readings, n)
         with np.errstate(all="ignore"):
             avail = self._availability(inputs)
             self._fire(bs, inputs, avail, running, source, fired, failed)

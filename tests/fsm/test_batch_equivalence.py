@@ -129,3 +129,25 @@ def test_clearance_log_flushed_mid_run(monkeypatch: pytest.MonkeyPatch) -> None:
                  Scenario(40.0, 1000.0, world={"rear_misalign": (10.0, 0.04)})]
     _assert_same("paper", scenarios)
     _assert_same("paper-full-lock", scenarios)
+
+
+def test_an_input_the_sensors_do_not_provide_fails_every_lane() -> None:
+    """A table declaring an input besides the beams, the compass and the odometer: the
+    reference engine fails the first tick (``missing input``, a controller error), and
+    so does every lane of the batch (it raised ValueError: ``baliza sweep`` exited 4)."""
+    from pathlib import Path
+
+    from baliza.rules import bundled_tables, load_text
+
+    text = Path(bundled_tables()["paper"]).read_text(encoding="utf-8")
+    text = text.replace("\ninputs:\n", "\ninputs:\n  SX9: {range: [20, 4000], unit: mm}\n", 1)
+    table = load_text(text, "extra-input.yaml")
+    scenarios = [Scenario(60.0, 900.0), Scenario(80.0, 750.0, noise=True, seed=3)]
+    batch = simulate_batch(table, scenarios)
+    for i, sc in enumerate(scenarios):
+        ref, got = simulate(table, sc), batch.outcome(i)
+        assert ref.error is not None and "missing input 'SX9'" in ref.error
+        assert got.kind == ref.kind == "controller_error"
+        assert got.state == ref.state == "SEARCH"
+        assert got.time_s == ref.time_s == 0.0
+        assert got.final_pose.as_tuple() == ref.final_pose.as_tuple()
