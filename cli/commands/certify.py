@@ -57,6 +57,9 @@ def add_parser(sub: Any) -> None:
                    help="most cells analysed (splits included); the rest is unknown")
     p.add_argument("--witness-runs", type=int, default=6, metavar="N",
                    help="reference runs tried in a cell whose contact stays possible")
+    p.add_argument("--witness-screen", type=int, default=128, metavar="N",
+                   help="noise-free batch-kernel runs screened first in such a cell; those "
+                   "that collide or err are replayed in the reference simulator (0: none)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes (default: the CPU count)")
     p.add_argument("--backend", choices=("local", "dask"), default="local",
@@ -103,6 +106,7 @@ def _check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, float]]:
         raise UsageError("--min-cell must not exceed --cell")
     opt.integer("budget", args.budget, lo=1, hi=10_000_000)
     opt.integer("witness_runs", args.witness_runs, lo=0, hi=10_000)
+    opt.integer("witness_screen", args.witness_screen, lo=0, hi=1_000_000)
     opt.integer("workers", args.workers, lo=1, hi=1024)
     opt.number("connect_timeout", args.connect_timeout, positive=True, hi=3600.0)
     opt.plot_file("plot", args.plot)
@@ -202,7 +206,8 @@ def cmd_certify(args: argparse.Namespace) -> int:
         p = p if p is not None else pp
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     spec = CertifySpec(args.rules, d, p, cell=args.cell, min_cell=args.min_cell, start=start,
-                       budget=args.budget, witness_runs=args.witness_runs, phases=phases,
+                       budget=args.budget, witness_runs=args.witness_runs,
+                       witness_screen=args.witness_screen, phases=phases,
                        lateral=lateral, heading=(math.radians(heading_deg[0]),
                                                  math.radians(heading_deg[1])),
                        laser_abs=errors["laser_abs"], laser_rel=errors["laser_rel"],

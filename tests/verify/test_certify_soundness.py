@@ -6,6 +6,7 @@ them. A seeded sample; ``benchmarks/bench_certify.py`` runs the big one (and
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -23,7 +24,9 @@ from baliza.verify.certify.cells import (
     CertifySpec,
     _broken_invariant,
     certify,
+    screen,
     spread_boxes,
+    witness_chunk,
     witness_errors,
 )
 from baliza.verify.closedloop.world import Scenario, simulate
@@ -147,6 +150,35 @@ def test_start_pose_and_bounded_errors() -> None:
         metrics = {n: float(getattr(out.metrics, n)) for n in METRICS}
         why = _agrees(cell, out.kind, metrics, out.acceptance.passed)
         assert not why, (sc, why)
+
+
+#: a 1.25 mm cell of paper-full-lock next to its kerb contacts: 5 of 128 noise-free runs
+#: touch the kerb, the centre and a seeded random run do not
+KERB_CELL = (45.25, 46.5, 945.9389956114474, 947.1889956114474)
+
+
+def test_the_batch_screen_finds_a_witness_the_reference_runs_miss() -> None:
+    """The screen's candidates lie in the cell, every one collides or errs in the
+    batch kernel, and the first replays as a kerb contact in the reference simulator
+    (the witness); without the screen, two reference runs find none."""
+    table = load("paper-full-lock")
+    spec = CertifySpec("paper-full-lock", (39.0, 104.0), (688.4, 960.0), witness_runs=2)
+    (cand,) = screen(spec, table, [(KERB_CELL, 0)])
+    assert 0 < len(cand) < spec.witness_screen
+    d0, d1, p0, p1 = KERB_CELL
+    for sc in cand:
+        assert d0 <= sc.d <= d1 and p0 <= sc.p <= p1 and not sc.faults
+        assert spec.start[0] <= sc.world["start_offset"] <= spec.start[1]
+    kinds = simulate_batch(table, cand, track_clearance=False).result.kind
+    assert {KIND_NAMES[int(k)] for k in kinds} <= {"collision", "controller_error"}
+    (w,) = witness_chunk(spec, [(KERB_CELL, 0)])
+    assert w is not None and w["outcome"] == "collision" and w["obstacle"] == "kerb"
+    assert (w["d_mm"], w["p_mm"]) == (cand[0].d, cand[0].p)
+    out = simulate(table, cand[0], record=False)
+    assert out.kind == "collision" and out.collision is not None
+    assert out.collision.obstacle == "kerb"
+    bare = dataclasses.replace(spec, witness_screen=0)
+    assert witness_chunk(bare, [(KERB_CELL, 0)]) == [None]
 
 
 def test_witness_errors_stay_within_the_bounds() -> None:

@@ -69,6 +69,10 @@ class CertifySpec:
         Most cells analysed in all (splits included).
     witness_runs : int
         Reference-simulator runs tried in each cell whose contact stays possible.
+    witness_screen : int
+        Noise-free batch-kernel runs screened in each such cell first; those that
+        collide or err are replayed in the reference simulator (at most
+        ``witness_runs`` of them) before the ``witness_runs`` runs (:func:`screen`).
     dt, t_max : float
         Simulator step and time limit [s].
     chunk : int
@@ -91,6 +95,7 @@ class CertifySpec:
     phases: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
     budget: int = 5000
     witness_runs: int = 6
+    witness_screen: int = 128
     dt: float = 0.02
     t_max: float = 120.0
     chunk: int = 400
@@ -418,53 +423,107 @@ def witness_errors(spec: CertifySpec, rng: np.random.Generator) -> tuple[str, ..
     return tuple(out)
 
 
-def find_witness(spec: CertifySpec, table: Table, box: Box, seed: int) -> dict[str, Any] | None:
-    """Reference-simulator runs inside ``box`` (centre first, then seeded random points,
-    the scan phases in turn, errors within the bounds by :func:`witness_errors`); the
-    first that collides, errs or breaks an invariant, or ``None``."""
-    from baliza.fsm.engine import TableController
-    from baliza.verify.closedloop.world import Scenario, simulate
+def _scenario(spec: CertifySpec, d: float, p: float, o: float, lat: float, head: float,
+              m: int, faults: tuple[str, ...] = ()) -> Any:
+    from baliza.verify.closedloop.world import Scenario
 
-    rng = np.random.default_rng(seed)
+    world: dict[str, Any] = {"start_offset": float(o)}
+    if lat:
+        world["start_lateral"] = lat
+    if head:
+        world["start_heading"] = head
+    return Scenario(float(d), float(p), world=world, dt=spec.dt, t_max=spec.t_max,
+                    scan_phase=phase_seconds(m, spec.dt), faults=faults)
+
+
+def _random_run(spec: CertifySpec, box: Box, rng: np.random.Generator, k: int,
+                faults: bool) -> Any:
+    """Run ``k`` of a cell: the centre of every range for ``k = 0``, else seeded uniform
+    values; the scan phases in turn; errors by :func:`witness_errors` if ``faults``."""
     d0, d1, p0, p1 = box
-    s0, s1 = spec.start
-    for k in range(spec.witness_runs):
-        if k == 0:
-            d, p, o = (d0 + d1) / 2, (p0 + p1) / 2, (s0 + s1) / 2
-            lat, head = (sum(spec.lateral) / 2, sum(spec.heading) / 2)
-        else:
-            d, p, o = (float(rng.uniform(d0, d1)), float(rng.uniform(p0, p1)),
-                       float(rng.uniform(s0, s1)))
-            lat = float(rng.uniform(*spec.lateral))
-            head = float(rng.uniform(*spec.heading))
-        m = spec.phases[k % len(spec.phases)]
-        world: dict[str, Any] = {"start_offset": float(o)}
-        if lat:
-            world["start_lateral"] = lat
-        if head:
-            world["start_heading"] = head
-        sc = Scenario(float(d), float(p), world=world, dt=spec.dt, t_max=spec.t_max,
-                      scan_phase=phase_seconds(m, spec.dt), faults=witness_errors(spec, rng))
-        ctrl = TableController(table, record=True)
-        out = simulate(table, sc, record=False, controller=ctrl)
-        broken = _broken_invariant(table, ctrl)
-        if out.kind in ("collision", "controller_error") or broken is not None:
-            w = {"d_mm": sc.d, "p_mm": sc.p, "start_offset_mm": float(o),
-                 "start_lateral_mm": lat, "start_heading_rad": head,
-                 "scan_phase_s": sc.scan_phase, "faults": list(sc.faults), "outcome": out.kind,
-                 "replay": sc.replay_command(spec.rules)}
-            if broken is not None:
-                w["invariant"], w["invariant_time_s"] = broken
-                if out.kind not in ("collision", "controller_error"):
-                    w["outcome"] = f"invariant {broken[0]} fails"
-            if out.collision is not None:
-                w["obstacle"] = out.collision.obstacle
-                w["time_s"] = out.collision.t
-                w["state"] = out.collision.state
-            if out.error:
-                w["error"] = out.error
+    if k == 0:
+        d, p, o = (d0 + d1) / 2, (p0 + p1) / 2, sum(spec.start) / 2
+        lat, head = (sum(spec.lateral) / 2, sum(spec.heading) / 2)
+    else:
+        d, p, o = (float(rng.uniform(d0, d1)), float(rng.uniform(p0, p1)),
+                   float(rng.uniform(*spec.start)))
+        lat = float(rng.uniform(*spec.lateral))
+        head = float(rng.uniform(*spec.heading))
+    return _scenario(spec, d, p, o, lat, head, spec.phases[k % len(spec.phases)],
+                     witness_errors(spec, rng) if faults else ())
+
+
+def screen(spec: CertifySpec, table: Table, items: Sequence[tuple[Box, int]]
+           ) -> list[list[Any]]:
+    """Per ``(box, seed)``, the scenarios among ``spec.witness_screen`` noise-free runs of
+    the batch kernel inside the box (seeded points, starts and scan phases) that end
+    in a collision or a controller error, in their order: candidates for
+    :func:`find_witness` to replay in the reference simulator. Zero error is within
+    any bounds, so a noise-free run is one of the cell's runs."""
+    from baliza.sim.batch_result import KIND_NAMES
+    from baliza.verify.sweep.batch import simulate_batch
+
+    if spec.witness_screen <= 0 or not items:
+        return [[] for _ in items]
+    scs, owner = [], []
+    for j, (box, seed) in enumerate(items):
+        rng = np.random.default_rng([seed, 1])
+        for k in range(spec.witness_screen):
+            scs.append(_random_run(spec, box, rng, k + 1, faults=False))
+            owner.append(j)
+    kinds = simulate_batch(table, scs, track_clearance=False).result.kind
+    out: list[list[Any]] = [[] for _ in items]
+    for sc, j, kind in zip(scs, owner, kinds.tolist(), strict=True):
+        if KIND_NAMES[int(kind)] in ("collision", "controller_error"):
+            out[j].append(sc)
+    return out
+
+
+def find_witness(spec: CertifySpec, table: Table, box: Box, seed: int,
+                 candidates: Sequence[Any] = ()) -> dict[str, Any] | None:
+    """Reference-simulator runs inside ``box``: the ``candidates`` of :func:`screen`
+    first (at most ``spec.witness_runs`` of them), then ``spec.witness_runs`` runs at
+    the centre and seeded random points, the scan phases in turn, errors within the
+    bounds by :func:`witness_errors`; the first that collides, errs or breaks an
+    invariant, or ``None``."""
+    rng = np.random.default_rng(seed)
+    runs = list(candidates[:spec.witness_runs])
+    runs += [_random_run(spec, box, rng, k, faults=True) for k in range(spec.witness_runs)]
+    for sc in runs:
+        w = _witness(spec, table, sc)
+        if w is not None:
             return w
     return None
+
+
+def _witness(spec: CertifySpec, table: Table, sc: Any) -> dict[str, Any] | None:
+    """The witness of the reference run of ``sc`` if it collides, errs or breaks an
+    invariant, else ``None``."""
+    from baliza.fsm.engine import TableController
+    from baliza.verify.closedloop.world import simulate
+
+    ctrl = TableController(table, record=True)
+    out = simulate(table, sc, record=False, controller=ctrl)
+    broken = _broken_invariant(table, ctrl)
+    if out.kind not in ("collision", "controller_error") and broken is None:
+        return None
+    world = sc.world
+    w = {"d_mm": sc.d, "p_mm": sc.p, "start_offset_mm": float(world["start_offset"]),
+         "start_lateral_mm": float(world.get("start_lateral", 0.0)),
+         "start_heading_rad": float(world.get("start_heading", 0.0)),
+         "scan_phase_s": sc.scan_phase, "faults": list(sc.faults), "outcome": out.kind,
+         "replay": sc.replay_command(spec.rules)}
+    if broken is not None:
+        w["invariant"], w["invariant_time_s"] = broken
+        if out.kind not in ("collision", "controller_error"):
+            w["outcome"] = f"invariant {broken[0]} fails"
+    if out.collision is not None:
+        w["obstacle"] = out.collision.obstacle
+        w["time_s"] = out.collision.t
+        w["state"] = out.collision.state
+    if out.error:
+        w["error"] = out.error
+    return w
 
 
 def _broken_invariant(table: Table, ctrl: Any) -> tuple[str, float] | None:
@@ -494,7 +553,9 @@ def witness_chunk(spec: CertifySpec, items: Sequence[tuple[Box, int]]
     from baliza.verify.sweep.grid import _table
 
     table = _table(spec.rules)
-    return [find_witness(spec, table, box, seed) for box, seed in items]
+    found = screen(spec, table, items)
+    return [find_witness(spec, table, box, seed, cand)
+            for (box, seed), cand in zip(items, found, strict=True)]
 
 
 # ------------------------------------------------------------------ the driver
@@ -613,6 +674,7 @@ def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
                                     f"({reason} by the analysis)", witness=w))
         else:
             done.append(CellVerdict(box, "unknown", f"{reason} at the {spec.min_cell:g} mm "
-                                    f"cell; {spec.witness_runs} reference runs found none"))
+                                    f"cell; {spec.witness_screen} screened and {spec.witness_runs} "
+                                    "reference runs found none"))
     done.sort(key=lambda c: c.box)
     return CertifyResult(spec, table.id, done, time.perf_counter() - t0, analysed, notes)
