@@ -32,6 +32,7 @@ Run::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import resource
 import sys
@@ -41,7 +42,13 @@ import numpy as np
 from calibrate import calibration, calibration_line
 
 from baliza.rules import load
-from baliza.verify.certify.cells import CertifyResult, CertifySpec, certify, phase_seconds
+from baliza.verify.certify.cells import (
+    CertifyResult,
+    CertifySpec,
+    certify,
+    grid_size,
+    phase_seconds,
+)
 from baliza.verify.certify.report import tightness, tightness_text
 from baliza.verify.closedloop.world import Scenario, simulate
 from baliza.verify.sweep.grid import SweepSpec, default_ranges, linspace, sweep
@@ -144,6 +151,8 @@ def main() -> int:
     bounded = any(v != 0.0 for v in errors.values())
     cspec = CertifySpec(args.table, (d0, d1), (p0, p1), cell=args.cell,
                         min_cell=args.min_cell, **errors)
+    # the default budget, or room for every first cell and a split of each
+    cspec = dataclasses.replace(cspec, budget=max(cspec.budget, 5 * grid_size(cspec)))
     t0, c0 = time.perf_counter(), cpu()
     result = certify(cspec, table, workers=args.workers)
     cert_s, cert_c = time.perf_counter() - t0, cpu() - c0

@@ -106,7 +106,8 @@ def _check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, float]]:
         raise UsageError("--min-cell must not exceed --cell")
     opt.integer("budget", args.budget, lo=1, hi=10_000_000)
     opt.integer("witness_runs", args.witness_runs, lo=0, hi=10_000)
-    opt.integer("witness_screen", args.witness_screen, lo=0, hi=1_000_000)
+    # a job screens 16 cells in one batch: 10 000 each is 160 000 lanes
+    opt.integer("witness_screen", args.witness_screen, lo=0, hi=10_000)
     opt.integer("workers", args.workers, lo=1, hi=1024)
     opt.number("connect_timeout", args.connect_timeout, positive=True, hi=3600.0)
     opt.plot_file("plot", args.plot)

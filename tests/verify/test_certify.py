@@ -232,7 +232,8 @@ def test_cli_certify_json_sarif_plot(tmp_path: Path, capsys: pytest.CaptureFixtu
                                   ["--compass-error", "-0.5"], ["--odometer-error", "nan"],
                                   ["--start-heading=-50:0"], ["--start-lateral=3:1"],
                                   ["--start-lateral", "a:b"],
-                                  ["--cell", "0.0001", "--min-cell", "0.0001", "--budget", "3"]])
+                                  ["--cell", "0.0001", "--min-cell", "0.0001", "--budget", "3"],
+                                  ["--witness-screen", "20000"], ["--witness-screen", "-1"]])
 def test_cli_certify_bad_options_exit_2(argv: list[str]) -> None:
     assert main(["certify", "paper", *argv]) == 2
 
@@ -270,7 +271,7 @@ def test_a_grid_beyond_the_budget_is_refused_before_it_is_built(
     count, instead of listing them (which exhausted the memory)."""
     assert main(["certify", "paper", "--cell", "0.0001", "--min-cell", "0.0001"]) == 2
     err = capsys.readouterr().err
-    assert "cuts the domain into 17" in err and "--budget 5000" in err
+    assert "cuts the domain into 1765147150000 cells" in err and "--budget 5000" in err
     spec = CertifySpec("paper", (60.0, 65.0), (900.0, 905.0), budget=3)
     assert grid_size(spec) == 4
     with pytest.raises(ValueError, match="4 cells, more than the budget of 3"):

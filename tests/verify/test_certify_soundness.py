@@ -179,6 +179,8 @@ def test_the_batch_screen_finds_a_witness_the_reference_runs_miss() -> None:
     assert out.collision.obstacle == "kerb"
     bare = dataclasses.replace(spec, witness_screen=0)
     assert witness_chunk(bare, [(KERB_CELL, 0)]) == [None]
+    # nothing to replay: no screen either
+    assert screen(dataclasses.replace(spec, witness_runs=0), table, [(KERB_CELL, 0)]) == [[]]
 
 
 def test_witness_errors_stay_within_the_bounds() -> None:

@@ -463,7 +463,7 @@ def screen(spec: CertifySpec, table: Table, items: Sequence[tuple[Box, int]]
     from baliza.sim.batch_result import KIND_NAMES
     from baliza.verify.sweep.batch import simulate_batch
 
-    if spec.witness_screen <= 0 or not items:
+    if spec.witness_screen <= 0 or spec.witness_runs <= 0 or not items:  # none replayed
         return [[] for _ in items]
     scs, owner = [], []
     for j, (box, seed) in enumerate(items):
