@@ -213,10 +213,10 @@ def cmd_certify(args: argparse.Namespace) -> int:
                                                  math.radians(heading_deg[1])),
                        laser_abs=errors["laser_abs"], laser_rel=errors["laser_rel"],
                        compass=errors["compass"], odometer_rel=errors["odometer_rel"])
-    if grid_size(spec) > spec.budget:  # what certify() refuses, in the options' words
+    if (first := grid_size(spec)) > spec.budget:  # what certify() refuses, in words
         from baliza.main import UsageError
 
-        raise UsageError(f"--cell {args.cell:g} cuts the domain into {grid_size(spec)} "
+        raise UsageError(f"--cell {args.cell:g} cuts the domain into {first} "
                          f"cells, more than --budget {spec.budget} analysed cells: raise "
                          "--budget or --cell")
     runner = (_dask(args.scheduler, workers, args.connect_timeout) if args.backend == "dask"

@@ -14,6 +14,7 @@ import shapely
 from baliza.main import main
 from baliza.rules import bundled_tables, load, load_text
 from baliza.rules.interval import Interval
+from baliza.rules.model import Table
 from baliza.sim import Pose, World
 from baliza.sim.sensors import true_ranges
 from baliza.sim.vehicle import VehicleParams, step_arc
@@ -188,13 +189,20 @@ def test_weakened_refusal_is_violated_never_parks(tmp_path: Path) -> None:
     assert main([*argv, "--json"]) == 0
 
 
-def test_flipped_arc_sign_never_parks(tmp_path: Path) -> None:
+def _edited_paper(tmp_path: Path, name: str, old: str, new: str) -> tuple[Path, Table]:
+    """``paper`` with its first ``old`` replaced by ``new``, written to ``name`` and
+    loaded."""
     text = Path(bundled_tables()["paper"]).read_text(encoding="utf-8")
-    assert "steer: -atan(l / R)" in text
-    flipped = text.replace("steer: -atan(l / R)", "steer: atan(l / R)", 1)
-    path = tmp_path / "flipped.yaml"
-    path.write_text(flipped, encoding="utf-8")
-    table = load_text(flipped, str(path))
+    assert old in text
+    text = text.replace(old, new, 1)
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path, load_text(text, str(path))
+
+
+def test_flipped_arc_sign_never_parks(tmp_path: Path) -> None:
+    path, table = _edited_paper(tmp_path, "flipped.yaml", "steer: -atan(l / R)",
+                                "steer: atan(l / R)")
     spec = CertifySpec(str(path), (60.0, 65.0), (900.0, 905.0), cell=5.0, min_cell=5.0,
                        phases=(0,), witness_runs=2)
     result = certify(spec, table)
@@ -244,12 +252,8 @@ def test_an_input_the_simulator_does_not_provide_is_a_replayed_violation(
     is valid, but the engine fails on the first tick of every run (no reading for it):
     every cell is violated, without splitting, with a replayed controller error (it
     was an internal error, exit 4)."""
-    text = Path(bundled_tables()["paper"]).read_text(encoding="utf-8")
-    assert "\ninputs:\n" in text
-    text = text.replace("\ninputs:\n", "\ninputs:\n  SX9: {range: [20, 4000], unit: mm}\n", 1)
-    path = tmp_path / "extra-input.yaml"
-    path.write_text(text, encoding="utf-8")
-    table = load_text(text, str(path))
+    path, table = _edited_paper(tmp_path, "extra-input.yaml", "\ninputs:\n",
+                                "\ninputs:\n  SX9: {range: [20, 4000], unit: mm}\n")
     spec = CertifySpec(str(path), (60.0, 62.5), (900.0, 905.0), cell=2.5, min_cell=1.25,
                        witness_runs=2)
     res = certify(spec, table)
