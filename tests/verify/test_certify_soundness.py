@@ -18,6 +18,7 @@ from baliza.rules import RuleError, RuleErrors, bundled_tables, load, load_text
 from baliza.rules.model import Table
 from baliza.rules.mutate import mutants
 from baliza.sim.batch_result import KIND_NAMES
+from baliza.sim.protocol import BEAMS
 from baliza.verify.certify.cells import (
     CellVerdict,
     CertifyResult,
@@ -146,6 +147,49 @@ def test_start_pose_and_bounded_errors() -> None:
                  "start_lateral": float(rng.uniform(*spec.lateral))}
         sc = Scenario(float(rng.uniform(60.0, 62.5)), float(rng.uniform(900.0, 902.5)),
                       world=world, scan_phase=_phase(rng), faults=witness_errors(spec, rng))
+        out = simulate(table, sc, record=False)
+        metrics = {n: float(getattr(out.metrics, n)) for n in METRICS}
+        why = _agrees(cell, out.kind, metrics, out.acceptance.passed)
+        assert not why, (sc, why)
+
+
+def _error_sequence(spec: CertifySpec, rng: np.random.Generator, t_end: float = 50.0
+                    ) -> tuple[str, ...]:
+    """Errors within the bounds that change during the run, as ``--fault`` specs: per
+    beam and for the compass, four time windows (cut at seeded times in 0..``t_end``
+    [s]), each with its own seeded bias, an integer in [-a, a] [mm] with ``a =
+    floor(laser_abs)`` for a beam (it commutes with the 1 mm rounding) and uniform in
+    [-c, c] [rad] for the compass. The certificate covers every such sequence."""
+    a = math.floor(spec.laser_abs)
+    out = []
+    for sensor in (*BEAMS, "heading"):
+        cuts = [0.0, *sorted(float(t) for t in rng.uniform(0.0, t_end, 3))]
+        for j, t0 in enumerate(cuts):
+            window = f"@{t0!r}-{cuts[j + 1]!r}" if j + 1 < len(cuts) else f"@{t0!r}-"
+            bias = (repr(float(rng.uniform(-spec.compass, spec.compass))) if sensor == "heading"
+                    else str(int(rng.integers(-a, a + 1))))
+            out.append(f"{sensor}:bias={bias}{window}")
+    return tuple(out)
+
+
+def test_corrected_parks_under_the_datasheet_bounds() -> None:
+    """A 1.25 mm cell of ``corrected`` well above p*(d) is proved to park, meeting
+    acceptance, under the datasheet laser bounds (10 mm below 1 m, 1 % above) and a
+    compass error of 0.5 deg: reference runs at random points, starts and phases, with
+    errors that change during the run within those bounds, all park and meet
+    acceptance, their metrics within the certified worst case."""
+    box = (60.0, 61.25, 900.0, 901.25)
+    spec = CertifySpec("corrected", box[:2], box[2:], cell=1.25, min_cell=1.25,
+                       witness_runs=2, laser_abs=10.0, laser_rel=0.01,
+                       compass=math.radians(0.5))
+    table = load("corrected")
+    (cell,) = certify(spec, table).cells
+    assert cell.verdict == "parks", cell.reason
+    rng = np.random.default_rng(21)
+    for _ in range(30):
+        sc = Scenario(float(rng.uniform(*box[:2])), float(rng.uniform(*box[2:])),
+                      world={"start_offset": float(rng.uniform(*spec.start))},
+                      scan_phase=_phase(rng), faults=_error_sequence(spec, rng))
         out = simulate(table, sc, record=False)
         metrics = {n: float(getattr(out.metrics, n)) for n in METRICS}
         why = _agrees(cell, out.kind, metrics, out.acceptance.passed)

@@ -21,6 +21,7 @@ again.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -38,6 +39,11 @@ VERDICTS: tuple[str, ...] = ("parks", "parks-short", "refuses", "safe", "violate
 
 Box = tuple[float, float, float, float]  # d0, d1, p0, p1 [mm]
 T = TypeVar("T")
+
+
+#: lanes kept per cell, scan phase and state (and per set of registers) under bounded
+#: errors (:meth:`CertifySpec.reach_config`)
+NOISY_PER_GROUP, NOISY_PER_POSE = 400, 100
 
 
 def phase_seconds(m: int, dt: float) -> float:
@@ -107,10 +113,20 @@ class CertifySpec:
     odometer_rel: float = 0.0
 
     def reach_config(self) -> ReachConfig:
-        """The closed loop of the spec."""
-        return ReachConfig(dt=self.dt, t_max=self.t_max, phases=self.phases,
-                           laser_abs=self.laser_abs, laser_rel=self.laser_rel,
-                           compass=self.compass, odometer_rel=self.odometer_rel)
+        """The closed loop of the spec.
+
+        Under bounded errors a reading takes many values (about 20 under a laser error
+        of 10 mm), each latching its own registers and so its own arcs: the lanes of a
+        cell, phase and state are then capped at :data:`NOISY_PER_GROUP` (and
+        :data:`NOISY_PER_POSE` per set of registers) instead of the noise-free caps of
+        :class:`ReachConfig`, so that lanes of different planned radii stay apart (their
+        hull would widen the arcs by the radii's spread)."""
+        cfg = ReachConfig(dt=self.dt, t_max=self.t_max, phases=self.phases,
+                          laser_abs=self.laser_abs, laser_rel=self.laser_rel,
+                          compass=self.compass, odometer_rel=self.odometer_rel)
+        if self.noisy:
+            cfg = dataclasses.replace(cfg, per_group=NOISY_PER_GROUP, per_pose=NOISY_PER_POSE)
+        return cfg
 
     @property
     def noisy(self) -> bool:
