@@ -21,6 +21,8 @@ from baliza.sim.vehicle import VehicleParams, step_arc
 from baliza.verify.certify import geometry as geo
 from baliza.verify.certify.cells import (
     CertifySpec,
+    _chunks,
+    _unchunk,
     analyse_chunk,
     certify,
     classify,
@@ -28,6 +30,7 @@ from baliza.verify.certify.cells import (
     phase_seconds,
     split,
 )
+from baliza.verify.certify.reach import ReachConfig, reach
 from baliza.verify.closedloop.world import Scenario, simulate
 
 VEH = VehicleParams()
@@ -133,6 +136,42 @@ def test_split_halves_down_to_the_minimum() -> None:
     assert len(split((0.0, 10.0, 0.0, 10.0), 2.5)) == 4
     assert split((0.0, 2.5, 0.0, 2.5), 2.5) == []
     assert len(split((0.0, 2.5, 0.0, 10.0), 2.5)) == 2
+
+
+def test_interleaved_chunks_give_the_results_back_in_order() -> None:
+    items = list(range(23))
+    for size, workers in ((400, 2), (5, 2), (1, 1), (23, 4), (7, 3)):
+        chunks = _chunks(items, size, workers, interleave=True)
+        assert max(len(c) for c in chunks) <= size
+        assert sorted(x for c in chunks for x in c) == items
+        assert _unchunk([[10 * x for x in c] for c in chunks]) == [10 * x for x in items]
+
+
+def test_the_reach_gives_up_on_the_cells_with_the_most_lanes_only() -> None:
+    """Past ``max_lanes`` per cell of the batch, the cells with the most lanes are given
+    up (unknown, with the reason) and the others are followed to the end, their facts
+    those of a reach without the bound."""
+    table = load("paper")
+    # a cell that refuses (22 lanes at step 710, searching again) and one at the
+    # park/refuse edge (both outcomes)
+    b = np.array([[60.0, 62.5, 700.0, 702.5], [61.25, 62.5, 800.0, 801.25]])
+    args = (table, Interval.of(b[:, 0], b[:, 1]), Interval.of(b[:, 2], b[:, 3]),
+            Interval.of(np.full(2, 239.0), np.full(2, 241.0)))
+    free = reach(*args, ReachConfig())
+    bound = reach(*args, ReachConfig(max_lanes=16))
+    assert not free.gave_up.any()
+    assert bound.gave_up.tolist() == [True, False]
+    assert bound.notes == ["more than 16 lanes per cell at step 711: gave up on the 1 cells "
+                           "with the most (up to 25 lanes)"]
+    for name in ("may_collide", "may_error", "may_parked", "may_refused", "may_timeout"):
+        assert getattr(bound, name)[1] == getattr(free, name)[1], name
+    assert bound.may_parked[1] and bound.may_refused[1]
+    for m in bound.metric_lo:
+        assert bound.metric_lo[m][1] == free.metric_lo[m][1]
+        assert bound.metric_hi[m][1] == free.metric_hi[m][1]
+    row = {"gave_up": True, "notes": bound.notes}
+    verdict, reason, _ = classify(row, table)
+    assert verdict is None and "the reach gave up" in reason and "step 711" in reason
 
 
 PHASES = (0, 2, 5)

@@ -44,6 +44,11 @@ T = TypeVar("T")
 #: lanes kept per cell, scan phase and state (and per set of registers) under bounded
 #: errors (:meth:`CertifySpec.reach_config`)
 NOISY_PER_GROUP, NOISY_PER_POSE = 400, 100
+#: most cells per reach batch: the reach's cost per cell falls with the cells it runs at
+#: once (its numpy calls are shared), from 0.32 s at 100 cells to 0.16 s at 400 and
+#: 0.13 s at 1200 on ``paper``; under bounded errors a cell holds up to 8 times more
+#: lanes, so its batches are smaller
+CHUNK, CHUNK_NOISY = 1500, 400
 
 
 def phase_seconds(m: int, dt: float) -> float:
@@ -81,8 +86,9 @@ class CertifySpec:
         ``witness_runs`` of them) before the ``witness_runs`` runs (:func:`screen`).
     dt, t_max : float
         Simulator step and time limit [s].
-    chunk : int
-        Cells per reach batch.
+    chunk : int or None
+        Most cells per reach batch (a worker's job); ``None``: :data:`CHUNK`, or
+        :data:`CHUNK_NOISY` under bounded errors (:attr:`batch_cells`).
     lateral : (float, float)
         Range of the start's lateral offset [mm] (towards the road; 0: the centreline).
     heading : (float, float)
@@ -104,7 +110,7 @@ class CertifySpec:
     witness_screen: int = 128
     dt: float = 0.02
     t_max: float = 120.0
-    chunk: int = 400
+    chunk: int | None = None
     lateral: tuple[float, float] = (0.0, 0.0)
     heading: tuple[float, float] = (0.0, 0.0)
     laser_abs: float = 0.0
@@ -127,6 +133,13 @@ class CertifySpec:
         if self.noisy:
             cfg = dataclasses.replace(cfg, per_group=NOISY_PER_GROUP, per_pose=NOISY_PER_POSE)
         return cfg
+
+    @property
+    def batch_cells(self) -> int:
+        """Most cells per reach batch (:attr:`chunk`)."""
+        if self.chunk:
+            return self.chunk
+        return CHUNK_NOISY if self.noisy else CHUNK
 
     @property
     def noisy(self) -> bool:
@@ -629,10 +642,26 @@ def dask_runner(scheduler: str | None, workers: int, connect_timeout: float = 10
     return run
 
 
-def _chunks(items: list[T], size: int, workers: int) -> list[list[T]]:
-    """``items`` in chunks of at most ``size``, about one per worker."""
+def _chunks(items: list[T], size: int, workers: int, interleave: bool = False
+            ) -> list[list[T]]:
+    """``items`` in chunks of at most ``size``, about one per worker: consecutive, or
+    (``interleave``) chunk ``j`` of ``k`` holding ``items[j::k]``, so that chunks of a
+    grid's cells hold alike cells (see :func:`_unchunk`)."""
     per = max(1, min(size, math.ceil(len(items) / max(1, workers))))
+    if interleave:
+        k = math.ceil(len(items) / per)
+        return [items[j::k] for j in range(k)]
     return [items[i:i + per] for i in range(0, len(items), per)]
+
+
+def _unchunk(parts: list[list[T]]) -> list[T]:
+    """The results of interleaved chunks (:func:`_chunks`), one per item, in the items'
+    order."""
+    out: list[T] = []
+    k = len(parts)
+    for i in range(sum(len(p) for p in parts)):
+        out.append(parts[i % k][i // k])
+    return out
 
 
 def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
@@ -659,11 +688,12 @@ def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
             notes.append(f"budget exhausted with {len(todo)} cells left")
             break
         batch, rest = todo[:room], todo[room:]
-        rows: list[dict[str, Any]] = []
+        parts: list[list[dict[str, Any]]] = []
         note("certify (cells)", 0, len(batch))
-        for part in run(spec, _chunks(batch, spec.chunk, workers)):
-            rows.extend(part)
-            note("certify (cells)", len(rows), len(batch))
+        for part in run(spec, _chunks(batch, spec.batch_cells, workers, interleave=True)):
+            parts.append(part)
+            note("certify (cells)", sum(len(p) for p in parts), len(batch))
+        rows = _unchunk(parts)
         analysed += len(batch)
         todo = list(rest)
         for box, row in zip(batch, rows, strict=True):

@@ -67,7 +67,9 @@ class ReachConfig:
     kerb_gap, kerb_depth : float
         Paper layout [mm].
     max_lanes : int
-        Lanes alive at once beyond which the reach gives up (the cells then unknown).
+        Lanes alive at once per cell of the batch, on average, beyond which the reach
+        gives up on the cells with the most lanes (those cells then unknown), until
+        the rest are within the bound (a bound on the batch's memory).
     per_group : int
         Lanes kept per cell, scan phase and state after each tick: more are joined
         (hull, registers included) with the lanes of the nearest registers and pose
@@ -106,7 +108,7 @@ class ReachConfig:
     phases: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
     kerb_gap: float = 50.0
     kerb_depth: float = 150.0
-    max_lanes: int = 400_000
+    max_lanes: int = 1000
     per_group: int = 48
     per_pose: int = 12
     points: int = 32
@@ -1107,16 +1109,32 @@ class _Reach:
             if k >= n_steps:
                 f.may_timeout[lanes.cols["cell"]] = True
                 break
-            if len(lanes) > cfg.max_lanes:
-                f.gave_up[lanes.cols["cell"]] = True
-                f.notes.append(f"more than {cfg.max_lanes} lanes at step {k}")
-                break
+            if len(lanes) > cfg.max_lanes * self.n:
+                keep = self.give_up(lanes, k)
+                lanes, speed, steer = lanes.take(keep), speed.take(keep), steer.take(keep)
+                if not len(lanes):
+                    break
             lanes = self.move(lanes, speed, steer, k)
             if self.trace is not None:
                 self.trace.append((k, {comp.states[int(s_)]: int((lanes.cols["st"] == s_).sum())
                                        for s_ in np.unique(lanes.cols["st"])}))
             k += 1
         return f
+
+    def give_up(self, lanes: _Lanes, k: int) -> IntArray:
+        """Give up on the cells with the most lanes, the fewest that bring the lanes
+        within :attr:`ReachConfig.max_lanes` per cell of the batch; returns the lanes
+        kept (of the other cells)."""
+        cells = lanes.cols["cell"]
+        counts = np.bincount(cells, minlength=self.n)
+        order = np.argsort(-counts, kind="stable")
+        excess = len(lanes) - self.cfg.max_lanes * self.n
+        drop = order[:int(np.searchsorted(np.cumsum(counts[order]), excess)) + 1]
+        self.facts.gave_up[drop] = True
+        note = (f"more than {self.cfg.max_lanes} lanes per cell at step {k}: gave up on "
+                f"the {drop.size} cells with the most (up to {int(counts[drop[0]])} lanes)")
+        self.facts.notes.append(note)
+        return np.flatnonzero(~self.facts.gave_up[cells])
 
     def prune(self, lanes: _Lanes, speed: Interval, steer: Interval
               ) -> tuple[_Lanes, Interval, Interval]:
