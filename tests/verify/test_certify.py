@@ -4,6 +4,7 @@ hold for the reference runs inside their cells (seeded, small; the big sample is
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -306,6 +307,11 @@ def test_an_input_the_simulator_does_not_provide_is_a_replayed_violation(
     assert main(["certify", str(path), "--d", "60:62.5", "--p", "900:902.5",
                  "--workers", "1"]) == 1
     assert "replay: baliza sim" in capsys.readouterr().out
+    # with no reference run there is no witness: unknown, the cell named at its size
+    # (never split, so larger than --min-cell)
+    blind = certify(dataclasses.replace(spec, witness_runs=0), table, boxes=[res.cells[0].box])
+    (cell,) = blind.cells
+    assert cell.verdict == "unknown" and "in the 2.5 x 2.5 mm cell; " in cell.reason
 
 
 def test_a_grid_beyond_the_budget_is_refused_before_it_is_built(

@@ -719,8 +719,10 @@ def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
             done.append(CellVerdict(box, "violated", f"{w['outcome']} in a reference run "
                                     f"({reason} by the analysis)", witness=w))
         else:
-            done.append(CellVerdict(box, "unknown", f"{reason} at the {spec.min_cell:g} mm "
-                                    f"cell; {spec.witness_screen} screened and {spec.witness_runs} "
+            d0, d1, p0, p1 = box
+            size = f"{d1 - d0:.6g} x {p1 - p0:.6g} mm"  # a cell erring in every run is whole
+            done.append(CellVerdict(box, "unknown", f"{reason} in the {size} cell; "
+                                    f"{spec.witness_screen} screened and {spec.witness_runs} "
                                     "reference runs found none"))
     done.sort(key=lambda c: c.box)
     return CertifyResult(spec, table.id, done, time.perf_counter() - t0, analysed, notes)
