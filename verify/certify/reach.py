@@ -569,7 +569,8 @@ class _Reach:
         for b in self.comp.beams:
             sub.cols["b_" + b + "_pend"] = np.ones(len(sub), dtype=bool)
         sub.cols["origin"] = np.arange(len(sub))
-        read = self.read(sub.take(np.arange(len(sub))))
+        # (a new dict of the same columns: read replaces columns, never writes in them)
+        read = self.read(_Lanes(dict(sub.cols)))
         if self.cfg.slices > 1 and len(read):
             # every candidate reading of a coarse lane is read again from its slices
             coarse = np.zeros(len(sub), dtype=bool)
@@ -1155,6 +1156,8 @@ class _Reach:
         return lanes.take(keep), speed.take(keep), steer.take(keep)
 
     def contact(self, lanes: _Lanes, x: Interval, y: Interval, phi: Interval) -> None:
+        """Mark the cells (column ``cell`` of ``lanes``, the only one read) where the body
+        at some pose of the box ``x, y, phi`` may touch an obstacle."""
         v, f = self.veh, self.facts
         cells = lanes.cols["cell"]
         # the body lies within reach of the rear axle: only lanes that near an obstacle
@@ -1189,7 +1192,7 @@ class _Reach:
             dphi_abs = np.maximum(np.abs(p1.lo - phi.hi), np.abs(p1.hi - phi.lo))[mi]
             sx, sy, sphi = geo.swept_box(x.take(mi), y.take(mi), phi.take(mi), x1.take(mi),
                                          y1.take(mi), p1.take(mi), ds.take(mi), dphi_abs)
-            self.contact(lanes.take(mi), sx, sy, sphi)
+            self.contact(_Lanes({"cell": lanes.cols["cell"][mi]}), sx, sy, sphi)
         lanes.set_iv("x", x1)
         lanes.set_iv("y", y1)
         lanes.set_iv("phi", p1)
