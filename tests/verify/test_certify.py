@@ -153,7 +153,7 @@ def test_the_reach_gives_up_on_the_cells_with_the_most_lanes_only() -> None:
     up (unknown, with the reason) and the others are followed to the end, their facts
     those of a reach without the bound."""
     table = load("paper")
-    # a cell that refuses (22 lanes at step 710, searching again) and one at the
+    # a cell that refuses (25 lanes at step 711, searching again) and one at the
     # park/refuse edge (both outcomes)
     b = np.array([[60.0, 62.5, 700.0, 702.5], [61.25, 62.5, 800.0, 801.25]])
     args = (table, Interval.of(b[:, 0], b[:, 1]), Interval.of(b[:, 2], b[:, 3]),
@@ -162,8 +162,8 @@ def test_the_reach_gives_up_on_the_cells_with_the_most_lanes_only() -> None:
     bound = reach(*args, ReachConfig(max_lanes=16))
     assert not free.gave_up.any()
     assert bound.gave_up.tolist() == [True, False]
-    assert bound.notes == ["more than 16 lanes per cell at step 711: gave up on the 1 cells "
-                           "with the most (up to 25 lanes)"]
+    assert bound.notes == ["more than 16 lanes per cell of the batch on average at step 711: "
+                           "gave up on the 1 cell(s) with the most (up to 25 lanes)"]
     for name in ("may_collide", "may_error", "may_parked", "may_refused", "may_timeout"):
         assert getattr(bound, name)[1] == getattr(free, name)[1], name
     assert bound.may_parked[1] and bound.may_refused[1]

@@ -159,7 +159,9 @@ def _error_sequence(spec: CertifySpec, rng: np.random.Generator, t_end: float = 
     beam and for the compass, four time windows (cut at seeded times in 0..``t_end``
     [s]), each with its own seeded bias, an integer in [-a, a] [mm] with ``a =
     floor(laser_abs)`` for a beam (it commutes with the 1 mm rounding) and uniform in
-    [-c, c] [rad] for the compass. The certificate covers every such sequence."""
+    [-c, c] [rad] for the compass. The certificate covers every such sequence (these
+    biases try the absolute part of a laser bound only: the relative part above 1 m,
+    ``laser_rel``, allows more there, which no bias of the fault vocabulary follows)."""
     a = math.floor(spec.laser_abs)
     out = []
     for sensor in (*BEAMS, "heading"):
@@ -176,8 +178,9 @@ def test_corrected_parks_under_the_datasheet_bounds() -> None:
     """A 1.25 mm cell of ``corrected`` well above p*(d) is proved to park, meeting
     acceptance, under the datasheet laser bounds (10 mm below 1 m, 1 % above) and a
     compass error of 0.5 deg: reference runs at random points, starts and phases, with
-    errors that change during the run within those bounds, all park and meet
-    acceptance, their metrics within the certified worst case."""
+    errors that change during the run within those bounds (:func:`_error_sequence`:
+    laser biases within the 10 mm part of the bound), all park and meet acceptance,
+    their metrics within the certified worst case."""
     box = (60.0, 61.25, 900.0, 901.25)
     spec = CertifySpec("corrected", box[:2], box[2:], cell=1.25, min_cell=1.25,
                        witness_runs=2, laser_abs=10.0, laser_rel=0.01,

@@ -69,7 +69,8 @@ class ReachConfig:
     max_lanes : int
         Lanes alive at once per cell of the batch, on average, beyond which the reach
         gives up on the cells with the most lanes (those cells then unknown), until
-        the rest are within the bound (a bound on the batch's memory).
+        the rest are within the bound: a bound on the batch's memory (about 0.4 kB
+        per lane; 1000 lanes for each of 1500 cells is about 0.6 GB).
     per_group : int
         Lanes kept per cell, scan phase and state after each tick: more are joined
         (hull, registers included) with the lanes of the nearest registers and pose
@@ -507,6 +508,8 @@ class _Reach:
         self.steps = cfg.scan_steps
         self.fold_at = max(cfg.phases, default=0)
         self.trace: list[tuple[int, dict[str, int]]] | None = None
+        #: the give-ups so far: (first step, last step, cells, most lanes of one cell)
+        self.gave: tuple[int, int, int, int] | None = None
         self.stop_mixed = (np.zeros(n, dtype=bool) if stop_mixed is None
                            else np.asarray(stop_mixed, dtype=bool))
 
@@ -1120,6 +1123,12 @@ class _Reach:
                 self.trace.append((k, {comp.states[int(s_)]: int((lanes.cols["st"] == s_).sum())
                                        for s_ in np.unique(lanes.cols["st"])}))
             k += 1
+        if self.gave is not None:
+            first, last, cells, most = self.gave
+            steps = f"step {first}" if first == last else f"steps {first} to {last}"
+            f.notes.append(f"more than {cfg.max_lanes} lanes per cell of the batch on average at "
+                           f"{steps}: gave up on the {cells} cell(s) with the most (up to "
+                           f"{most} lanes)")
         return f
 
     def give_up(self, lanes: _Lanes, k: int) -> IntArray:
@@ -1132,9 +1141,10 @@ class _Reach:
         excess = len(lanes) - self.cfg.max_lanes * self.n
         drop = order[:int(np.searchsorted(np.cumsum(counts[order]), excess)) + 1]
         self.facts.gave_up[drop] = True
-        note = (f"more than {self.cfg.max_lanes} lanes per cell at step {k}: gave up on "
-                f"the {drop.size} cells with the most (up to {int(counts[drop[0]])} lanes)")
-        self.facts.notes.append(note)
+        most = int(counts[drop[0]])
+        g = self.gave
+        self.gave = ((k, k, int(drop.size), most) if g is None
+                     else (g[0], k, g[2] + int(drop.size), max(g[3], most)))
         return np.flatnonzero(~self.facts.gave_up[cells])
 
     def prune(self, lanes: _Lanes, speed: Interval, steer: Interval
