@@ -46,9 +46,10 @@ T = TypeVar("T")
 NOISY_PER_GROUP, NOISY_PER_POSE = 400, 100
 #: most cells per reach batch: the reach's cost per cell falls with the cells it runs at
 #: once (its numpy calls are shared), from 0.32 s at 100 cells to 0.16 s at 400 and
-#: 0.13 s at 1200 on ``paper``; under bounded errors a cell may hold up to 8 times more
-#: lanes (the caps above), and its batches stay at the 400 cells they had before, so
-#: that a batch holds at most 400 000 lanes (:attr:`ReachConfig.max_lanes`) as before
+#: 0.13 s at 1200 on ``paper`` (CPU, measured beside a benchmark); under bounded errors
+#: a cell may hold up to 8 times more lanes (the caps above), and its batches stay at
+#: the 400 cells they had before, so that a batch holds at most 400 000 lanes
+#: (:attr:`ReachConfig.max_lanes`) as before
 CHUNK, CHUNK_NOISY = 1500, 400
 
 

@@ -69,8 +69,9 @@ class ReachConfig:
     max_lanes : int
         Lanes alive at once per cell of the batch, on average, beyond which the reach
         gives up on the cells with the most lanes (those cells then unknown), until
-        the rest are within the bound: a bound on the batch's memory (about 0.4 kB
-        per lane; 1000 lanes for each of 1500 cells is about 0.6 GB).
+        the rest are within the bound: a bound on the batch's memory (a lane of
+        ``paper`` is 53 columns, 305 bytes; 1000 lanes for each of 1500 cells is about
+        0.5 GB).
     per_group : int
         Lanes kept per cell, scan phase and state after each tick: more are joined
         (hull, registers included) with the lanes of the nearest registers and pose
@@ -189,11 +190,16 @@ class _Lanes:
     def take(self, idx: NDArray[Any]) -> _Lanes:
         return _Lanes({k: v[idx] for k, v in self.cols.items()})
 
+    def view(self) -> _Lanes:
+        """The same lanes without a copy of the columns: a new dict of the same arrays
+        (columns are replaced, never written in place)."""
+        return _Lanes(dict(self.cols))
+
     def pick(self, mask: BoolArray) -> _Lanes:
-        """The lanes of ``mask``; all of them without a copy of the columns (a new
-        dict of the same arrays: columns are replaced, never written in place)."""
+        """The lanes of ``mask``; all of them without a copy of the columns
+        (:meth:`view`)."""
         if mask.all():
-            return _Lanes(dict(self.cols))
+            return self.view()
         return self.take(np.flatnonzero(mask))
 
     def iv(self, name: str) -> Interval:
@@ -210,7 +216,7 @@ class _Lanes:
         if not parts:
             raise ValueError("no lanes")
         if len(parts) == 1:
-            return _Lanes(dict(parts[0].cols))
+            return parts[0].view()
         keys = parts[0].cols.keys()
         return _Lanes({k: np.concatenate([p.cols[k] for p in parts]) for k in keys})
 
@@ -572,8 +578,7 @@ class _Reach:
         for b in self.comp.beams:
             sub.cols["b_" + b + "_pend"] = np.ones(len(sub), dtype=bool)
         sub.cols["origin"] = np.arange(len(sub))
-        # (a new dict of the same columns: read replaces columns, never writes in them)
-        read = self.read(_Lanes(dict(sub.cols)))
+        read = self.read(sub.view())
         if self.cfg.slices > 1 and len(read):
             # every candidate reading of a coarse lane is read again from its slices
             coarse = np.zeros(len(sub), dtype=bool)
@@ -1097,7 +1102,7 @@ class _Reach:
         cfg, comp, f = self.cfg, self.comp, self.facts
         lanes = self.initial()
         # a start in contact is a collision at t = 0
-        self.contact(lanes, lanes.iv("x"), lanes.iv("y"), lanes.iv("phi"))
+        self.contact(lanes.cols["cell"], lanes.iv("x"), lanes.iv("y"), lanes.iv("phi"))
         n_steps = int(math.floor(cfg.t_max / cfg.dt + 1e-9))
         k = 0
         while len(lanes):
@@ -1165,11 +1170,10 @@ class _Reach:
             return lanes, speed, steer
         return lanes.take(keep), speed.take(keep), steer.take(keep)
 
-    def contact(self, lanes: _Lanes, x: Interval, y: Interval, phi: Interval) -> None:
-        """Mark the cells (column ``cell`` of ``lanes``, the only one read) where the body
-        at some pose of the box ``x, y, phi`` may touch an obstacle."""
+    def contact(self, cells: IntArray, x: Interval, y: Interval, phi: Interval) -> None:
+        """Mark the ``cells`` (one per pose box) where the body at some pose of the box
+        ``x, y, phi`` may touch an obstacle."""
         v, f = self.veh, self.facts
-        cells = lanes.cols["cell"]
         # the body lies within reach of the rear axle: only lanes that near an obstacle
         # go through the separating-axis test
         reach_r = math.hypot(max(v.L - v.b, v.b), v.W / 2) + 1.0
@@ -1202,7 +1206,7 @@ class _Reach:
             dphi_abs = np.maximum(np.abs(p1.lo - phi.hi), np.abs(p1.hi - phi.lo))[mi]
             sx, sy, sphi = geo.swept_box(x.take(mi), y.take(mi), phi.take(mi), x1.take(mi),
                                          y1.take(mi), p1.take(mi), ds.take(mi), dphi_abs)
-            self.contact(_Lanes({"cell": lanes.cols["cell"][mi]}), sx, sy, sphi)
+            self.contact(lanes.cols["cell"][mi], sx, sy, sphi)
         lanes.set_iv("x", x1)
         lanes.set_iv("y", y1)
         lanes.set_iv("phi", p1)
