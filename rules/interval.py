@@ -23,9 +23,10 @@ scalar backend would raise :class:`~rules.evaluate.EvalError` the mask is set.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections import ChainMap
+from collections.abc import Callable, Mapping, MutableMapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -524,7 +525,14 @@ def _call(e: Call) -> IFn:
 # -- narrowing by a guard ------------------------------------------------------------
 
 
-def _narrow(e: Expr, target: Interval, env: dict[str, Interval], names: set[str],
+def _over(top: Mapping[str, Interval], base: Mapping[str, Interval]
+          ) -> Mapping[str, Interval]:
+    """``{**base, **top}`` for reading (``top`` as it is now), without reading ``base``
+    whole: an environment may compute its values on first read."""
+    return ChainMap(dict(top), cast("MutableMapping[str, Interval]", base))
+
+
+def _narrow(e: Expr, target: Interval, env: Mapping[str, Interval], names: set[str],
             out: dict[str, Interval], exact: bool = False) -> None:
     """Narrow the lane variables ``names`` in ``out`` so that ``e`` can lie in ``target``
     (backward propagation through ``+ - neg``; other nodes are left alone).
@@ -560,7 +568,7 @@ def _narrow(e: Expr, target: Interval, env: dict[str, Interval], names: set[str]
             _narrow(e.right, lv - target, env, names, out)
 
 
-def narrow_guard(e: Expr, want: bool, env: dict[str, Interval], names: set[str]
+def narrow_guard(e: Expr, want: bool, env: Mapping[str, Interval], names: set[str]
                  ) -> dict[str, Interval]:
     """Intervals of the lane variables ``names`` narrowed by ``e`` being ``want``.
 
@@ -574,7 +582,7 @@ def narrow_guard(e: Expr, want: bool, env: dict[str, Interval], names: set[str]
     if isinstance(e, BoolOp):
         if (e.op == "and") == want:  # all of them hold (and/true) or fail (or/false)
             for v in e.values:
-                sub = narrow_guard(v, want, {**env, **out}, names)
+                sub = narrow_guard(v, want, _over(out, env), names)
                 out.update(sub)
         return out
     if not isinstance(e, Compare) or e.op in ("==", "!="):
@@ -593,8 +601,10 @@ def narrow_guard(e: Expr, want: bool, env: dict[str, Interval], names: set[str]
     # the scalar backend compares the two sides' floats exactly, and lv/rv enclose them
     if op in ("<", "<="):   # left <= right
         _narrow(e.left, Interval(-inf, full(rv.hi)), env, names, out, exact=True)
-        _narrow(e.right, Interval(full(lv.lo), inf), {**env, **out}, names, out, exact=True)
+        _narrow(e.right, Interval(full(lv.lo), inf), _over(out, env), names, out,
+                exact=True)
     else:                   # left >= right
         _narrow(e.left, Interval(full(rv.lo), inf), env, names, out, exact=True)
-        _narrow(e.right, Interval(-inf, full(lv.hi)), {**env, **out}, names, out, exact=True)
+        _narrow(e.right, Interval(-inf, full(lv.hi)), _over(out, env), names, out,
+                exact=True)
     return out

@@ -30,6 +30,7 @@ tried concretely (:mod:`verify.certify.cells`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -431,9 +432,43 @@ def _cap(starts: IntArray, first: BoolArray, cap: int) -> IntArray:
     return np.asarray(starts[keep])
 
 
-def _take_env(env: dict[str, Interval], idx: IntArray) -> dict[str, Interval]:
+class _Env(dict[str, Interval]):
+    """The names a guard or an expression may read, per lane (:meth:`_Reach.env`): the
+    constants, and each lane-dependent value (register, reading, heading, odometer)
+    computed on its first read only.
+
+    ``root(name)`` gives a value over the lanes the environment was made for, as they
+    were then (their columns are a snapshot); ``idx`` selects this environment's lanes
+    among them (``None``: all). A value written (a narrowing) stays with this
+    environment: the root and the environments taken before do not see it.
+    """
+
+    def __init__(self, root: Callable[[str], Interval], idx: IntArray | None,
+                 items: Mapping[str, Interval]) -> None:
+        super().__init__(items)
+        self._root = root
+        self._idx = idx
+
+    def __missing__(self, key: str) -> Interval:
+        v = self._root(key)  # KeyError for a name it does not know
+        if self._idx is not None and np.ndim(v.lo):
+            v = v.take(self._idx)
+        self[key] = v
+        return v
+
+    def take(self, idx: IntArray) -> _Env:
+        """The lanes ``idx``: the values read so far are taken, the others on their read."""
+        got = {k: (v.take(idx) if np.ndim(v.lo) else v) for k, v in self.items()}
+        return _Env(self._root, idx if self._idx is None else self._idx[idx], got)
+
+    def copy(self) -> _Env:
+        """The same lanes; writes to the copy stay with it."""
+        return _Env(self._root, self._idx, self)
+
+
+def _take_env(env: _Env, idx: IntArray) -> _Env:
     """The lanes ``idx`` of an environment (constants, one value for all, stay)."""
-    return {k: (v.take(idx) if np.ndim(v.lo) else v) for k, v in env.items()}
+    return env.take(idx)
 
 
 def _wrap(phi: Interval) -> Interval:
@@ -688,16 +723,32 @@ class _Reach:
             w.cols["dirty"] = np.ones(len(w), dtype=bool)
         return _Lanes.concat([narrow, w]) if len(narrow) else w
 
-    def env(self, lanes: _Lanes) -> dict[str, Interval]:
-        env: dict[str, Interval] = dict(self.comp.constants)
-        for r in self.comp.regs:
-            env[r] = lanes.iv("r_" + r)
-        for b in self.comp.beams:
-            env[b] = lanes.iv("b_" + b)
-        env["heading"] = _wrap(self.compass_range(lanes.iv("phi")))
-        s = self.odometer_range(lanes)
-        env["odometer"] = Interval(np.floor(s.lo + 1e-9), np.floor(s.hi + 1e-9))
-        return env
+    def env(self, lanes: _Lanes) -> _Env:
+        """The constants, registers, readings, compass heading and odometer count of the
+        lanes as they are now, each computed when first read (:class:`_Env`)."""
+        snap = _Lanes(dict(lanes.cols))  # columns are replaced, never written in place
+        regs, beams = set(self.comp.regs), set(self.comp.beams)
+        cache: dict[str, Interval] = {}
+
+        def root(name: str) -> Interval:
+            v = cache.get(name)
+            if v is not None:
+                return v
+            if name in regs:
+                v = snap.iv("r_" + name)
+            elif name in beams:
+                v = snap.iv("b_" + name)
+            elif name == "heading":
+                v = _wrap(self.compass_range(snap.iv("phi")))
+            elif name == "odometer":
+                s = self.odometer_range(snap)
+                v = Interval(np.floor(s.lo + 1e-9), np.floor(s.hi + 1e-9))
+            else:
+                raise KeyError(name)
+            cache[name] = v
+            return v
+
+        return _Env(root, None, self.comp.constants)
 
     def compass_range(self, phi: Interval) -> Interval:
         """Every heading ``phi + e`` the compass may read, ``|e| <= cfg.compass`` [rad]
@@ -749,7 +800,7 @@ class _Reach:
         states = np.unique(lanes.cols["st"])
         for st in states:
             if states.size == 1:
-                cur, env = lanes.pick(np.ones(len(lanes), dtype=bool)), dict(env_all)
+                cur, env = lanes.pick(np.ones(len(lanes), dtype=bool)), env_all.copy()
             else:
                 idx = np.flatnonzero(lanes.cols["st"] == st)
                 cur, env = lanes.take(idx), _take_env(env_all, idx)
@@ -915,8 +966,8 @@ class _Reach:
         return _Lanes.concat([rest, sub]) if len(rest) and len(sub) else (sub if len(sub)
                                                                           else rest)
 
-    def apply_narrow(self, cur: _Lanes, env: dict[str, Interval], nar: dict[str, Interval],
-                     beams: list[str]) -> tuple[_Lanes, dict[str, Interval]]:
+    def apply_narrow(self, cur: _Lanes, env: _Env, nar: dict[str, Interval],
+                     beams: list[str]) -> tuple[_Lanes, _Env]:
         """Write narrowed beams/registers back; drop lanes left empty."""
         keep = np.ones(len(cur), dtype=bool)
         for name, v in nar.items():
@@ -965,7 +1016,7 @@ class _Reach:
         ki = np.flatnonzero(keep)
         return cur.take(ki), _take_env(env, ki)
 
-    def fire(self, lanes: _Lanes, env: dict[str, Interval], tr: Any, guard: Any,
+    def fire(self, lanes: _Lanes, env: _Env, tr: Any, guard: Any,
              assigns: list[tuple[str, Any]], beams: list[str], target: int) -> _Lanes:
         """The lanes that fire ``tr`` at this tick: readings present, narrowed, assigned.
 
@@ -996,7 +1047,7 @@ class _Reach:
             if len(lanes):
                 lanes, env = self.apply_narrow(lanes, env, narrow_guard(tr.guard, True, env,
                                                                         names), beams)
-        env = dict(env)
+        env = env.copy()
         cells = lanes.cols["cell"]
         for reg, fn in assigns:
             v, err = fn(env)
@@ -1011,8 +1062,8 @@ class _Reach:
         lanes.cols["dirty"] = np.ones(len(lanes), dtype=bool)
         return lanes
 
-    def points(self, lanes: _Lanes, env: dict[str, Interval], name: str, beams: list[str],
-               mult: IntArray) -> tuple[_Lanes, dict[str, Interval], IntArray]:
+    def points(self, lanes: _Lanes, env: _Env, name: str, beams: list[str],
+               mult: IntArray) -> tuple[_Lanes, _Env, IntArray]:
         """Lanes where the integer input ``name`` may take 2 or more values, split into
         one lane per value (the input, and for the odometer the distance box, narrowed
         to it), where the lane's split so far (``mult``) times the values stays within
