@@ -457,18 +457,14 @@ class _Env(dict[str, Interval]):
         return v
 
     def take(self, idx: IntArray) -> _Env:
-        """The lanes ``idx``: the values read so far are taken, the others on their read."""
+        """The lanes ``idx``: the values read so far are taken (constants, one value for
+        all, stay), the others on their read."""
         got = {k: (v.take(idx) if np.ndim(v.lo) else v) for k, v in self.items()}
         return _Env(self._root, idx if self._idx is None else self._idx[idx], got)
 
     def copy(self) -> _Env:
         """The same lanes; writes to the copy stay with it."""
         return _Env(self._root, self._idx, self)
-
-
-def _take_env(env: _Env, idx: IntArray) -> _Env:
-    """The lanes ``idx`` of an environment (constants, one value for all, stay)."""
-    return env.take(idx)
 
 
 def _wrap(phi: Interval) -> Interval:
@@ -633,7 +629,7 @@ class _Reach:
         env_all = self.env(lanes)
         for st in np.unique(lanes.cols["st"]):
             idx = np.flatnonzero(lanes.cols["st"] == st)
-            env = _take_env(env_all, idx)
+            env = env_all.take(idx)
             for guard, beams in self.comp.beam_guards(int(st)):
                 g, _ = guard(env)
                 assert isinstance(g, Bool3)
@@ -726,8 +722,8 @@ class _Reach:
     def env(self, lanes: _Lanes) -> _Env:
         """The constants, registers, readings, compass heading and odometer count of the
         lanes as they are now, each computed when first read (:class:`_Env`)."""
-        snap = _Lanes(dict(lanes.cols))  # columns are replaced, never written in place
-        regs, beams = set(self.comp.regs), set(self.comp.beams)
+        snap = lanes.view()
+        regs, beams = self.comp.regs, self.comp.beams
         cache: dict[str, Interval] = {}
 
         def root(name: str) -> Interval:
@@ -800,10 +796,10 @@ class _Reach:
         states = np.unique(lanes.cols["st"])
         for st in states:
             if states.size == 1:
-                cur, env = lanes.pick(np.ones(len(lanes), dtype=bool)), env_all.copy()
+                cur, env = lanes.view(), env_all.copy()
             else:
                 idx = np.flatnonzero(lanes.cols["st"] == st)
-                cur, env = lanes.take(idx), _take_env(env_all, idx)
+                cur, env = lanes.take(idx), env_all.take(idx)
             for tr, guard, assigns, beams, target in comp.trans[int(st)]:
                 if not len(cur):
                     break
@@ -829,7 +825,7 @@ class _Reach:
                          if beams and target in comp.finals else None)
                 if fire.any():
                     fi = np.flatnonzero(fire)
-                    firing, fenv = cur.take(fi), _take_env(env, fi)
+                    firing, fenv = cur.take(fi), env.take(fi)
                     if maybe is not None and maybe[fi].any():
                         firing = self.contract(firing, maybe[fi], guard, beams, True)
                         fenv = self.env(firing)
@@ -838,7 +834,7 @@ class _Reach:
                                                target))
                 if not stay.all():
                     si = np.flatnonzero(stay)
-                    cur, env = cur.take(si), _take_env(env, si)
+                    cur, env = cur.take(si), env.take(si)
                 if len(cur) and not any(cur.cols["b_" + b + "_nan"].any() for b in beams):
                     # the guard failed on present readings: narrow them (a reading is
                     # held until the next scan) and the registers
@@ -1014,7 +1010,7 @@ class _Reach:
         if keep.all():
             return cur, env
         ki = np.flatnonzero(keep)
-        return cur.take(ki), _take_env(env, ki)
+        return cur.take(ki), env.take(ki)
 
     def fire(self, lanes: _Lanes, env: _Env, tr: Any, guard: Any,
              assigns: list[tuple[str, Any]], beams: list[str], target: int) -> _Lanes:
@@ -1043,7 +1039,7 @@ class _Reach:
             assert isinstance(g, Bool3)
             ok = np.flatnonzero(np.broadcast_to(g.may_true, (len(lanes),)))
             if ok.size < len(lanes):
-                lanes, env = lanes.take(ok), _take_env(env, ok)
+                lanes, env = lanes.take(ok), env.take(ok)
             if len(lanes):
                 lanes, env = self.apply_narrow(lanes, env, narrow_guard(tr.guard, True, env,
                                                                         names), beams)
@@ -1079,7 +1075,7 @@ class _Reach:
         reps = np.where(cut, cnt, 1.0).astype(np.intp)
         idx = np.repeat(np.arange(len(lanes)), reps)
         j = np.arange(idx.size) - np.repeat(np.cumsum(reps) - reps, reps)
-        lanes, env = lanes.take(idx), _take_env(env, idx)
+        lanes, env = lanes.take(idx), env.take(idx)
         c = cut[idx]
         val = lo[idx] + j
         nar = {name: Interval(np.where(c, val, lo[idx]), np.where(c, val, hi[idx]))}
@@ -1096,7 +1092,7 @@ class _Reach:
         env_all = self.env(lanes)
         for st in np.unique(lanes.cols["st"]):
             idx = np.flatnonzero(lanes.cols["st"] == st)
-            env = _take_env(env_all, idx)
+            env = env_all.take(idx)
             fs, fz, reads = self.comp.outputs[int(st)]
             cells = lanes.cols["cell"][idx]
             for fn, out in ((fs, speed), (fz, steer)):
