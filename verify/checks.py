@@ -191,8 +191,9 @@ def certificate_results(table: Table, rules: str | None = None, *,
     loc = Location.of(table.loc)
     try:
         d, p = default_domain(table)
+        # no fine pass: the coarse certificate stays within the verifier's time budget
         spec = CertifySpec(name, d, p, cell=2.5, min_cell=2.5, witness_runs=6,
-                           chunk=max(1, cells))
+                           chunk=max(1, cells), fine_pass=False)
         res = certify(spec, table, boxes=spread_boxes(spec, cells), workers=1)
     except (KeyError, ValueError) as exc:
         return [Result("closed-loop.certify", "closed-loop.certify", Verdict.UNKNOWN, loc,

@@ -60,6 +60,15 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--witness-screen", type=int, default=128, metavar="N",
                    help="noise-free batch-kernel runs screened first in such a cell; those "
                    "that collide or err are replayed in the reference simulator (0: none)")
+    p.add_argument("--witness-rounds", type=int, default=3, metavar="N",
+                   help="rounds of the screen guided by the clearance, in a cell where "
+                   "none of its runs collided or erred: 16 runs near each of the 4 "
+                   "that came closest to an obstacle, in a shrinking neighbourhood "
+                   "(0: none)")
+    p.add_argument("--no-fine-pass", dest="fine_pass", action="store_false",
+                   help="skip the fine pass: the cells of --min-cell where a contact or "
+                   "error stays possible are otherwise analysed once more, with finer "
+                   "joins and slices, before the counterexample search")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes (default: the CPU count)")
     p.add_argument("--backend", choices=("local", "dask"), default="local",
@@ -108,6 +117,7 @@ def _check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, float]]:
     opt.integer("witness_runs", args.witness_runs, lo=0, hi=10_000)
     # a job screens 16 cells in one batch: 10 000 each is 160 000 lanes
     opt.integer("witness_screen", args.witness_screen, lo=0, hi=10_000)
+    opt.integer("witness_rounds", args.witness_rounds, lo=0, hi=100)
     opt.integer("workers", args.workers, lo=1, hi=1024)
     opt.number("connect_timeout", args.connect_timeout, positive=True, hi=3600.0)
     opt.plot_file("plot", args.plot)
@@ -208,11 +218,13 @@ def cmd_certify(args: argparse.Namespace) -> int:
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     spec = CertifySpec(args.rules, d, p, cell=args.cell, min_cell=args.min_cell, start=start,
                        budget=args.budget, witness_runs=args.witness_runs,
-                       witness_screen=args.witness_screen, phases=phases,
+                       witness_screen=args.witness_screen,
+                       witness_rounds=args.witness_rounds, phases=phases,
                        lateral=lateral, heading=(math.radians(heading_deg[0]),
                                                  math.radians(heading_deg[1])),
                        laser_abs=errors["laser_abs"], laser_rel=errors["laser_rel"],
-                       compass=errors["compass"], odometer_rel=errors["odometer_rel"])
+                       compass=errors["compass"], odometer_rel=errors["odometer_rel"],
+                       fine_pass=args.fine_pass)
     if (first := grid_size(spec)) > spec.budget:  # what certify() refuses, in words
         from baliza.main import UsageError
 

@@ -281,7 +281,8 @@ def test_cli_certify_json_sarif_plot(tmp_path: Path, capsys: pytest.CaptureFixtu
                                   ["--start-heading=-50:0"], ["--start-lateral=3:1"],
                                   ["--start-lateral", "a:b"],
                                   ["--cell", "0.0001", "--min-cell", "0.0001", "--budget", "3"],
-                                  ["--witness-screen", "20000"], ["--witness-screen", "-1"]])
+                                  ["--witness-screen", "20000"], ["--witness-screen", "-1"],
+                                  ["--witness-rounds", "-1"], ["--witness-rounds", "101"]])
 def test_cli_certify_bad_options_exit_2(argv: list[str]) -> None:
     assert main(["certify", "paper", *argv]) == 2
 

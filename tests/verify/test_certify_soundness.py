@@ -25,6 +25,7 @@ from baliza.verify.certify.cells import (
     CertifySpec,
     _broken_invariant,
     certify,
+    phase_seconds,
     screen,
     spread_boxes,
     witness_chunk,
@@ -228,6 +229,38 @@ def test_the_batch_screen_finds_a_witness_the_reference_runs_miss() -> None:
     assert witness_chunk(bare, [(KERB_CELL, 0)]) == [None]
     # nothing to replay: no screen either
     assert screen(dataclasses.replace(spec, witness_runs=0), table, [(KERB_CELL, 0)]) == [[]]
+
+
+#: a 1.25 mm cell of paper-full-lock that the first passes and the fine pass leave
+#: with a possible kerb contact: with seed 2, none of the 128 screened runs touches it
+GUIDED_CELL = (50.25, 51.5, 948.4389956114474, 949.6889956114474)
+
+
+def test_the_guided_rounds_find_a_contact_the_screen_misses() -> None:
+    """The rounds guided by the clearance move towards the kerb from the runs that came
+    closest: their candidates lie in the cell and collide in the batch kernel, and
+    one replays as a kerb contact in the reference simulator; without the rounds, the
+    same seed finds none."""
+    table = load("paper-full-lock")
+    spec = CertifySpec("paper-full-lock", (39.0, 104.0), (688.4, 960.0))
+    plain = dataclasses.replace(spec, witness_rounds=0)
+    assert screen(plain, table, [(GUIDED_CELL, 2)]) == [[]]
+    assert witness_chunk(plain, [(GUIDED_CELL, 2)]) == [None]
+    (cand,) = screen(spec, table, [(GUIDED_CELL, 2)])
+    assert cand
+    d0, d1, p0, p1 = GUIDED_CELL
+    for sc in cand:
+        assert d0 <= sc.d <= d1 and p0 <= sc.p <= p1 and not sc.faults
+        assert spec.start[0] <= sc.world["start_offset"] <= spec.start[1]
+        assert sc.scan_phase in [phase_seconds(m, spec.dt) for m in spec.phases]
+    kinds = simulate_batch(table, cand, track_clearance=False).result.kind
+    assert {KIND_NAMES[int(k)] for k in kinds} == {"collision"}
+    (w,) = witness_chunk(spec, [(GUIDED_CELL, 2)])
+    assert w is not None and w["outcome"] == "collision" and w["obstacle"] == "kerb"
+    argv = w["replay"].split()[1:]
+    sc = Scenario(w["d_mm"], w["p_mm"], world={"start_offset": w["start_offset_mm"]},
+                  scan_phase=w["scan_phase_s"])
+    assert argv[0] == "sim" and simulate(table, sc, record=False).kind == "collision"
 
 
 def test_witness_errors_stay_within_the_bounds() -> None:

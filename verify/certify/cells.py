@@ -51,6 +51,15 @@ NOISY_PER_GROUP, NOISY_PER_POSE = 400, 100
 #: the 400 cells they had before, so that a batch holds at most 400 000 lanes
 #: (:attr:`ReachConfig.max_lanes`) as before
 CHUNK, CHUNK_NOISY = 1500, 400
+#: the fine pass (:attr:`CertifySpec.fine_pass`): the lane caps and the lanes' bound
+#: (:class:`~verify.certify.reach.ReachConfig` ``per_group``, ``per_pose``,
+#: ``max_lanes``) this many times those of the first passes, and its batches as many
+#: times smaller; the slices of a lane at a scan (``slices``) ``FINE_SLICES`` times
+FINE_CAPS, FINE_SLICES = 8, 4
+#: the guided rounds of the screen (:attr:`CertifySpec.witness_rounds`): moves around
+#: each of the runs that came closest, how many of those, and the first round's step
+#: (a share of each range of the cell; each round takes ``GUIDE_SHRINK`` of the last)
+GUIDE_MOVES, GUIDE_BEST, GUIDE_STEP, GUIDE_SHRINK = 16, 4, 0.3, 0.4
 
 
 def phase_seconds(m: int, dt: float) -> float:
@@ -86,6 +95,11 @@ class CertifySpec:
         Noise-free batch-kernel runs screened in each such cell first; those that
         collide or err are replayed in the reference simulator (at most
         ``witness_runs`` of them) before the ``witness_runs`` runs (:func:`screen`).
+    witness_rounds : int
+        Rounds of the screen guided by the clearance, after its ``witness_screen``
+        runs, in a cell where none collided or erred: :data:`GUIDE_MOVES` runs near
+        each of the :data:`GUIDE_BEST` runs that came closest to an obstacle so far,
+        in a neighbourhood that shrinks each round (:func:`screen`).
     dt, t_max : float
         Simulator step and time limit [s].
     chunk : int or None
@@ -98,6 +112,10 @@ class CertifySpec:
     laser_abs, laser_rel, compass, odometer_rel : float
         Error bounds (:class:`~verify.certify.reach.ReachConfig`): laser [mm] and
         relative, compass [rad], odometer scale (relative); 0 is noise-free.
+    fine_pass : bool
+        Analyse once more, with finer joins and slices (:meth:`reach_config` with
+        ``fine``), each cell of ``min_cell`` where a contact, an error or an
+        invariant failure stays possible, before the counterexample search.
     """
 
     rules: str
@@ -110,6 +128,7 @@ class CertifySpec:
     budget: int = 5000
     witness_runs: int = 6
     witness_screen: int = 128
+    witness_rounds: int = 3
     dt: float = 0.02
     t_max: float = 120.0
     chunk: int | None = None
@@ -119,21 +138,34 @@ class CertifySpec:
     laser_rel: float = 0.0
     compass: float = 0.0
     odometer_rel: float = 0.0
+    fine_pass: bool = True
 
-    def reach_config(self) -> ReachConfig:
-        """The closed loop of the spec.
+    def reach_config(self, fine: bool = False) -> ReachConfig:
+        """The closed loop of the spec (``fine``: of the fine pass).
 
         Under bounded errors a reading takes many values (about 20 under a laser error
         of 10 mm), each latching its own registers and so its own arcs: the lanes of a
         cell, phase and state are then capped at :data:`NOISY_PER_GROUP` (and
         :data:`NOISY_PER_POSE` per set of registers) instead of the noise-free caps of
         :class:`ReachConfig`, so that lanes of different planned radii stay apart (their
-        hull would widen the arcs by the radii's spread)."""
+        hull would widen the arcs by the radii's spread).
+
+        The fine pass joins less and slices more (:data:`FINE_CAPS`,
+        :data:`FINE_SLICES`): each lane then holds fewer runs, and the runs of a rare
+        branch (a lane that stops a scan later, latches another value) keep a box of
+        their own further on. Every join is still a hull and every slicing a cover,
+        so the fine pass is as sound as the first; it costs more per cell, and runs
+        only on the cells the first passes left undecided."""
         cfg = ReachConfig(dt=self.dt, t_max=self.t_max, phases=self.phases,
                           laser_abs=self.laser_abs, laser_rel=self.laser_rel,
                           compass=self.compass, odometer_rel=self.odometer_rel)
         if self.noisy:
             cfg = dataclasses.replace(cfg, per_group=NOISY_PER_GROUP, per_pose=NOISY_PER_POSE)
+        if fine:
+            cfg = dataclasses.replace(cfg, per_group=cfg.per_group * FINE_CAPS,
+                                      per_pose=cfg.per_pose * FINE_CAPS,
+                                      max_lanes=cfg.max_lanes * FINE_CAPS,
+                                      slices=cfg.slices * FINE_SLICES)
         return cfg
 
     @property
@@ -245,7 +277,8 @@ class CertifyResult:
             heading=tuple(data.get("start_heading_rad", (0.0, 0.0))),
             laser_abs=float(err.get("abs_mm", 0.0)), laser_rel=float(err.get("rel", 0.0)),
             compass=float(data.get("compass_error_rad", 0.0)),
-            odometer_rel=float(data.get("odometer_scale_error", 0.0)))
+            odometer_rel=float(data.get("odometer_scale_error", 0.0)),
+            fine_pass=bool(data.get("fine_pass", True)))
         cells = []
         for c in data["cells"]:
             if c["verdict"] not in VERDICTS:
@@ -262,7 +295,7 @@ class CertifyResult:
         return {
             "table": self.table_id, "rules": s.rules,
             "domain": {"d_mm": list(s.d), "p_mm": list(s.p)},
-            "cell_mm": s.cell, "min_cell_mm": s.min_cell,
+            "cell_mm": s.cell, "min_cell_mm": s.min_cell, "fine_pass": s.fine_pass,
             **s.uncertainty_json(),
             "noise": False, "bounded_errors": s.noisy, "dt_s": s.dt, "t_max_s": s.t_max,
             "seconds": self.seconds, "cells_analysed": self.analysed,
@@ -283,8 +316,10 @@ def default_domain(table: Table) -> tuple[tuple[float, float], tuple[float, floa
     return (d_lo, d_hi), (p_lo, p_hi)
 
 
-def analyse_chunk(spec: CertifySpec, boxes: Sequence[Box]) -> list[dict[str, Any]]:
-    """The reach facts of ``boxes`` as plain dicts (picklable: a worker's job)."""
+def analyse_chunk(spec: CertifySpec, boxes: Sequence[Box], fine: bool = False
+                  ) -> list[dict[str, Any]]:
+    """The reach facts of ``boxes`` as plain dicts (picklable: a worker's job); ``fine``:
+    with the fine pass's closed loop (:meth:`CertifySpec.reach_config`)."""
     from baliza.verify.sweep.grid import _table
 
     table = _table(spec.rules)
@@ -292,11 +327,16 @@ def analyse_chunk(spec: CertifySpec, boxes: Sequence[Box]) -> list[dict[str, Any
     n = b.shape[0]
     facts = reach(table, Interval.of(b[:, 0], b[:, 1]), Interval.of(b[:, 2], b[:, 3]),
                   Interval.of(np.full(n, spec.start[0]), np.full(n, spec.start[1])),
-                  spec.reach_config(), lateral=Interval.of(*spec.lateral),
+                  spec.reach_config(fine), lateral=Interval.of(*spec.lateral),
                   heading=Interval.of(*spec.heading),
                   stop_mixed=np.array([bool(split((r[0], r[1], r[2], r[3]), spec.min_cell))
                                       for r in b.tolist()], dtype=bool))
     return [_facts_row(facts, i) for i in range(n)]
+
+
+def analyse_fine_chunk(spec: CertifySpec, boxes: Sequence[Box]) -> list[dict[str, Any]]:
+    """:func:`analyse_chunk` of the fine pass (a worker's job)."""
+    return analyse_chunk(spec, boxes, fine=True)
 
 
 def _facts_row(f: CellFacts, i: int) -> dict[str, Any]:
@@ -467,30 +507,54 @@ def _scenario(spec: CertifySpec, d: float, p: float, o: float, lat: float, head:
                     scan_phase=phase_seconds(m, spec.dt), faults=faults)
 
 
+def _ranges(spec: CertifySpec, box: Box) -> list[tuple[float, float]]:
+    """The ranges of d, p [mm], start [mm], lateral [mm] and heading [rad] in ``box``."""
+    d0, d1, p0, p1 = box
+    return [(d0, d1), (p0, p1), spec.start, spec.lateral, spec.heading]
+
+
 def _random_run(spec: CertifySpec, box: Box, rng: np.random.Generator, k: int,
                 faults: bool) -> Any:
     """Run ``k`` of a cell: the centre of every range for ``k = 0``, else seeded uniform
     values; the scan phases in turn; errors by :func:`witness_errors` if ``faults``."""
-    d0, d1, p0, p1 = box
     if k == 0:
-        d, p, o = (d0 + d1) / 2, (p0 + p1) / 2, sum(spec.start) / 2
-        lat, head = (sum(spec.lateral) / 2, sum(spec.heading) / 2)
+        x = [(lo + hi) / 2 for lo, hi in _ranges(spec, box)]
     else:
-        d, p, o = (float(rng.uniform(d0, d1)), float(rng.uniform(p0, p1)),
-                   float(rng.uniform(*spec.start)))
-        lat = float(rng.uniform(*spec.lateral))
-        head = float(rng.uniform(*spec.heading))
+        x = [float(rng.uniform(lo, hi)) for lo, hi in _ranges(spec, box)]
+    d, p, o, lat, head = x
     return _scenario(spec, d, p, o, lat, head, spec.phases[k % len(spec.phases)],
                      witness_errors(spec, rng) if faults else ())
 
 
+def _moved(spec: CertifySpec, box: Box, sc: Any, rng: np.random.Generator, step: float
+           ) -> Any:
+    """A noise-free run near ``sc`` in ``box``: each of d, p, start, lateral and heading
+    moved by a normal step of ``step`` times its range (kept in the range), the scan
+    phase kept."""
+    world = sc.world
+    x0 = [sc.d, sc.p, float(world["start_offset"]), float(world.get("start_lateral", 0.0)),
+          float(world.get("start_heading", 0.0))]
+    x = [min(max(v + float(rng.normal()) * step * (hi - lo), lo), hi)
+         for v, (lo, hi) in zip(x0, _ranges(spec, box), strict=True)]
+    d, p, o, lat, head = x
+    return dataclasses.replace(_scenario(spec, d, p, o, lat, head, 0), scan_phase=sc.scan_phase)
+
+
 def screen(spec: CertifySpec, table: Table, items: Sequence[tuple[Box, int]]
            ) -> list[list[Any]]:
-    """Per ``(box, seed)``, the scenarios among ``spec.witness_screen`` noise-free runs of
-    the batch kernel inside the box (seeded points, starts and scan phases) that end
-    in a collision or a controller error, in their order: candidates for
-    :func:`find_witness` to replay in the reference simulator. Zero error is within
-    any bounds, so a noise-free run is one of the cell's runs."""
+    """Per ``(box, seed)``, the scenarios among the screen's noise-free runs of the batch
+    kernel inside the box that end in a collision or a controller error, in their
+    order: candidates for :func:`find_witness` to replay in the reference simulator.
+    Zero error is within any bounds, so a noise-free run is one of the cell's runs.
+
+    First ``spec.witness_screen`` seeded points, starts and scan phases; then, in the
+    cells where none of them collided or erred, ``spec.witness_rounds`` rounds guided
+    by the clearance (a falsifier's robustness): :data:`GUIDE_MOVES` runs near each
+    of the :data:`GUIDE_BEST` runs of the cell that came closest to an obstacle so
+    far (its scan phase kept, every other range moved by a normal step of
+    :data:`GUIDE_STEP` of it, shrunk by :data:`GUIDE_SHRINK` each round). The
+    clearance is the batch kernel's without its exact bookkeeping: exact within a few
+    mm of an obstacle, where it guides."""
     from baliza.sim.batch_result import KIND_NAMES
     from baliza.verify.sweep.batch import simulate_batch
 
@@ -502,11 +566,34 @@ def screen(spec: CertifySpec, table: Table, items: Sequence[tuple[Box, int]]
         for k in range(spec.witness_screen):
             scs.append(_random_run(spec, box, rng, k + 1, faults=False))
             owner.append(j)
-    kinds = simulate_batch(table, scs, track_clearance=False).result.kind
     out: list[list[Any]] = [[] for _ in items]
-    for sc, j, kind in zip(scs, owner, kinds.tolist(), strict=True):
-        if KIND_NAMES[int(kind)] in ("collision", "controller_error"):
-            out[j].append(sc)
+    near: list[list[tuple[float, int, Any]]] = [[] for _ in items]  # (clearance, #, run)
+    seen = 0  # runs so far: ties of the clearance go to the earlier run
+    moves = [np.random.default_rng([seed, 2]) for _box, seed in items]
+    for r in range(spec.witness_rounds + 1):
+        res = simulate_batch(table, scs, track_clearance=False).result
+        clear = (res.min_clearance.min(axis=1) if res.min_clearance.shape[1]
+                 else np.full(len(scs), np.inf))
+        for sc, j, kind, c in zip(scs, owner, res.kind.tolist(), clear.tolist(), strict=True):
+            if KIND_NAMES[int(kind)] in ("collision", "controller_error"):
+                out[j].append(sc)
+            else:
+                near[j].append((c, seen, sc))
+            seen += 1
+        if r == spec.witness_rounds:
+            break
+        step = GUIDE_STEP * GUIDE_SHRINK ** r
+        scs, owner = [], []
+        for j, (box, _seed) in enumerate(items):
+            if out[j]:
+                continue
+            near[j] = sorted(near[j], key=lambda t: (t[0], t[1]))[:GUIDE_BEST]
+            for _c, _i, sc in near[j]:
+                for _ in range(GUIDE_MOVES):
+                    scs.append(_moved(spec, box, sc, moves[j], step))
+                    owner.append(j)
+        if not scs:
+            break
     return out
 
 
@@ -666,6 +753,44 @@ def _unchunk(parts: list[list[T]]) -> list[T]:
     return out
 
 
+def _decided(box: Box, verdict: str, reason: str, row: dict[str, Any], table: Table
+             ) -> CellVerdict:
+    worst = worst_case(row, table) if verdict in ("parks", "parks-short") else {}
+    return CellVerdict(box, verdict, reason, worst)
+
+
+def _fine_pass(spec: CertifySpec, table: Table, run: Runner, workers: int,
+               cells: list[tuple[Box, str]], room: int, done: list[CellVerdict],
+               to_try: list[tuple[Box, str]], notes: list[str]) -> int:
+    """The fine pass over ``cells`` (as many as the budget's ``room`` allows): each
+    decided one goes to ``done``, the others (and those left out) to ``to_try``;
+    returns the cells analysed."""
+    now, left = cells[:max(room, 0)], cells[max(room, 0):]
+    to_try.extend(left)
+    if left:
+        notes.append(f"budget exhausted: {len(left)} cells not analysed in the fine pass")
+    if not now:
+        return 0
+    parts: list[list[dict[str, Any]]] = []
+    note("certify (fine pass)", 0, len(now))
+    size = max(1, spec.batch_cells // FINE_CAPS)
+    for part in run(spec, _chunks([b for b, _ in now], size, workers, interleave=True),
+                    fn=analyse_fine_chunk):
+        parts.append(part)
+        note("certify (fine pass)", sum(len(p) for p in parts), len(now))
+    decided = 0
+    for (box, _first), row in zip(now, _unchunk(parts), strict=True):
+        verdict, reason, _refine = classify(row, table)
+        if verdict is None:
+            to_try.append((box, reason + ", in the fine pass too,"))
+        else:
+            decided += 1
+            done.append(_decided(box, verdict, reason + " (fine pass)", row, table))
+    notes.append(f"fine pass: {len(now)} cells of the smallest size analysed again with "
+                 f"{FINE_CAPS}x the lane caps and {FINE_SLICES}x the slices; {decided} decided")
+    return len(now)
+
+
 def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
             workers: int = 1, boxes: list[Box] | None = None) -> CertifyResult:
     """Certify ``table`` over ``spec``'s domain: every cell gets a verdict (``boxes``:
@@ -680,6 +805,7 @@ def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
     todo = grid(spec) if boxes is None else list(boxes)
     done: list[CellVerdict] = []
     to_try: list[tuple[Box, str]] = []
+    again: list[tuple[Box, str]] = []  # for the fine pass
     analysed = 0
     notes: list[str] = []
     while todo:
@@ -704,10 +830,12 @@ def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
             if halves:
                 todo.extend(halves)
             elif verdict is None:
-                to_try.append((box, reason))
+                (again if refine and spec.fine_pass else to_try).append((box, reason))
             else:
-                worst = worst_case(row, table) if verdict in ("parks", "parks-short") else {}
-                done.append(CellVerdict(box, verdict, reason, worst))
+                done.append(_decided(box, verdict, reason, row, table))
+    if again:
+        analysed += _fine_pass(spec, table, run, workers, again, spec.budget - analysed,
+                               done, to_try, notes)
     witnesses: list[dict[str, Any] | None] = []
     items = [(box, i) for i, (box, _reason) in enumerate(to_try)]
     if items:
@@ -723,8 +851,10 @@ def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
         else:
             d0, d1, p0, p1 = box
             size = f"{d1 - d0:.6g} x {p1 - p0:.6g} mm"  # a cell erring in every run is whole
+            guided = (f", {spec.witness_rounds} rounds of up to {GUIDE_BEST * GUIDE_MOVES} "
+                      "guided by the clearance" if spec.witness_rounds else "")
             done.append(CellVerdict(box, "unknown", f"{reason} in the {size} cell; "
-                                    f"{spec.witness_screen} screened and {spec.witness_runs} "
-                                    "reference runs found none"))
+                                    f"{spec.witness_screen} screened runs{guided} and "
+                                    f"{spec.witness_runs} reference runs found none"))
     done.sort(key=lambda c: c.box)
     return CertifyResult(spec, table.id, done, time.perf_counter() - t0, analysed, notes)

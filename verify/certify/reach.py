@@ -86,9 +86,13 @@ class ReachConfig:
         its assignments read (a reading under a laser error of 10 mm takes about 20
         values; each lane then latches exact registers).
     slices : int
-        At a scan, a lane on which a guard that reads a beam is undecided is cut into
-        this many lanes along x, so that a reading (and the guard it decides) is
-        enclosed over a finer box.
+        At a scan, a lane on which a guard that reads a beam is undecided, or whose
+        reading may jump (a beam at an obstacle's corner), is cut into this many lanes
+        along x, so that a reading (and the guard it decides) is enclosed over a finer
+        box.
+    slice_jumps : bool
+        Whether a lane whose reading may jump is sliced too (not only one on which a
+        guard is undecided).
     contract : int
         At the tick after a scan, a lane on which a guard that reads a beam is
         undecided has its x box narrowed for each outcome (:meth:`_Reach.contract`):
@@ -116,6 +120,7 @@ class ReachConfig:
     per_pose: int = 12
     points: int = 32
     slices: int = 6
+    slice_jumps: bool = True
     contract: int = 8
     lidar: LidarModel = field(default_factory=LidarModel)
     laser_abs: float = 0.0
@@ -594,26 +599,41 @@ class _Reach:
 
         The readings the lane's state reads now are enclosed over each lane's box
         first. A lane for which a guard of its state that reads a beam is then
-        undecided is cut into ``cfg.slices`` lanes along x and read again, so that
-        the reading (and the guard it decides) is enclosed over a finer box. Slicing
-        only sharpens the enclosure: each slice holds a part of the box and the
-        slices cover it.
+        undecided, or whose reading may jump, is cut into ``cfg.slices`` lanes along
+        x and read again, so that the reading (and the guard it decides) is enclosed
+        over a finer box: at a jump, each candidate reading then keeps only the
+        slices that may read it, not the whole box (the runs that stop a scan later
+        at an obstacle's corner are a sliver of the box, and the whole box would
+        carry them through the manoeuvre). Slicing only sharpens the enclosure: each
+        slice holds a part of the box and the slices cover it.
         """
         if not mask.any() or not self.comp.beams:
+            return lanes
+        # the scan box and the pending flags of every lane scanned, without a copy of
+        # the lanes; only those whose state reads a beam now are read (and taken)
+        lanes = lanes.view()
+        c = lanes.cols
+        for q in ("x", "y", "phi"):
+            for e in ("_lo", "_hi"):
+                c["sc_" + q + e] = np.where(mask, c[q + e], c["sc_" + q + e])
+        for b in self.comp.beams:
+            c["b_" + b + "_pend"] = c["b_" + b + "_pend"] | mask
+        mask = mask & self.comp.use[c["st"]].any(axis=1)
+        if not mask.any():
             return lanes
         idx = np.flatnonzero(mask)
         rest = lanes.take(np.flatnonzero(~mask))
         sub = lanes.take(idx)
-        for q in ("x", "y", "phi"):
-            sub.set_iv("sc_" + q, sub.iv(q))
-        for b in self.comp.beams:
-            sub.cols["b_" + b + "_pend"] = np.ones(len(sub), dtype=bool)
         sub.cols["origin"] = np.arange(len(sub))
         read = self.read(sub.view())
         if self.cfg.slices > 1 and len(read):
             # every candidate reading of a coarse lane is read again from its slices
             coarse = np.zeros(len(sub), dtype=bool)
             coarse[read.cols["origin"][self.undecided(read)]] = True
+            # a lane split at a reading jump: each candidate holds the whole box, though
+            # only a part of it reads that candidate (the guards decide the rest)
+            if self.cfg.slice_jumps:
+                coarse |= np.bincount(read.cols["origin"], minlength=len(sub)) > 1
             if coarse.any():
                 fine = self.slice(sub.take(np.flatnonzero(coarse)), "x", self.cfg.slices)
                 fine.set_iv("sc_x", fine.iv("x"))
