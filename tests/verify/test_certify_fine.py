@@ -6,6 +6,7 @@ the budget."""
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Iterator
 from typing import Any
 
@@ -98,15 +99,38 @@ def test_the_fine_pass_decides_a_cell_the_first_passes_leave() -> None:
     assert result.analysed == 2
     assert result.notes == [f"fine pass: 1 cells of the smallest size analysed again with "
                             f"{FINE_CAPS}x the lane caps and {FINE_SLICES}x the slices; "
-                            "1 decided"]
+                            "1 of 1 undecided decided"]
     assert result.to_json()["fine_pass"] is True
     _reference_runs_park(box, 6, seed=2)
 
 
+def test_the_fine_pass_proves_a_cell_under_bounded_errors() -> None:
+    """Under the datasheet laser bounds and a 0.5 deg compass, a cell of 1.25 mm of
+    ``corrected`` at d 39 mm: alone in its batch, the first pass gives up (more than
+    the 1000 lanes per cell of the batch); the fine pass, with 8 times the bound,
+    proves that it parks meeting every criterion."""
+    table = load("corrected")
+    box = (39.0, 40.25, 840.9389956114474, 842.1889956114474)
+    spec = CertifySpec("corrected", *DOMAIN, laser_abs=10.0, laser_rel=0.01,
+                       compass=math.radians(0.5), witness_runs=0)
+    result = certify(spec, table, boxes=[box])
+    (cell,) = result.cells
+    assert cell.verdict == "parks" and cell.reason.endswith("(fine pass)"), cell.reason
+    lo, hi = cell.worst["in-row"]["metrics"]["lateral_offset"]
+    assert -26.0 <= lo <= hi <= 26.0  # the criterion: |lateral_offset| <= 0.1 W
+    assert result.notes[-1].endswith("; 1 of 1 undecided decided")
+
+
 # ------------------------------------------------------------ the flow, without the reach
-def _row(contact: bool) -> dict[str, Any]:
+def _row(contact: bool, aligned: str = "pass") -> dict[str, Any]:
+    """A cell's facts: parking, ``contact`` possible or not, ``aligned`` passing,
+    failing in every run (``fail``) or undecided (``maybe``), the other criteria
+    passing."""
     f = CellFacts.empty(1, [c.id for c in FULL.acceptance])
     f.may_parked[0] = True
+    for c in FULL.acceptance:
+        f.crit_may_pass[c.id][0] = not (c.id == "aligned" and aligned == "fail")
+    f.crit_may_fail["aligned"][0] = aligned != "pass"
     if contact:
         f.may_collide[0] = True
         f.contact["kerb"][0] = True
@@ -114,11 +138,14 @@ def _row(contact: bool) -> dict[str, Any]:
 
 
 class _Runner:
-    """A runner that answers from tables: the first pass sees a possible contact in every
-    cell, the fine pass in the cells of ``fine_contact``; no witness is found."""
+    """A runner that answers from tables: the first pass sees the facts of ``first``, else
+    a possible contact, the fine pass a possible contact in the cells of
+    ``fine_contact``, else parking meeting every criterion; no witness is found."""
 
-    def __init__(self, fine_contact: set[Box]) -> None:
+    def __init__(self, fine_contact: set[Box],
+                 first: dict[Box, dict[str, Any]] | None = None) -> None:
         self.fine_contact = fine_contact
+        self.first = first or {}
         self.calls: list[tuple[str, list[Any]]] = []
 
     def stages(self) -> list[str]:
@@ -134,7 +161,7 @@ class _Runner:
         for chunk in chunks:
             self.calls.append((fn.__name__, list(chunk)))
             if fn is analyse_chunk:
-                yield [_row(True) for _ in chunk]
+                yield [self.first.get(box, _row(True)) for box in chunk]
             elif fn is analyse_fine_chunk:
                 yield [_row(box in self.fine_contact) for box in chunk]
             else:
@@ -158,7 +185,7 @@ def test_the_fine_pass_runs_on_the_undecided_smallest_cells_only() -> None:
     assert second.reason.startswith("a contact with kerb not excluded, in the fine pass "
                                     "too, in the 1.25 x 1.25 mm cell")
     assert result.analysed == 4
-    assert result.notes[-1].endswith("; 1 decided")
+    assert result.notes[-1].endswith("; 1 of 2 undecided decided")
 
 
 def test_no_fine_pass_when_asked_or_beyond_the_budget() -> None:
@@ -176,3 +203,27 @@ def test_no_fine_pass_when_asked_or_beyond_the_budget() -> None:
     assert run.calls[1][1] == BOXES[:1]
     assert result.analysed == 3
     assert result.notes[0] == "budget exhausted: 1 cells not analysed in the fine pass"
+
+
+def test_the_fine_pass_may_prove_acceptance_and_never_loses_a_verdict() -> None:
+    """Parking cells where a criterion may fail and may pass get the fine pass: one that
+    it proves meets every criterion is ``parks``; one where it cannot exclude a
+    contact keeps the first passes' sound ``parks-short``. A criterion that fails in
+    every run is not worth it."""
+    boxes = [*BOXES, (42.5, 43.75, 900.0, 901.25)]
+    first = {boxes[0]: _row(False, "maybe"), boxes[1]: _row(False, "maybe"),
+             boxes[2]: _row(False, "fail")}
+    run = _Runner({boxes[1]}, first)
+    spec = CertifySpec("paper-full-lock", *DOMAIN, cell=1.25, min_cell=1.25)
+    result = certify(spec, FULL, runner=run, boxes=boxes)
+    assert run.stages() == ["analyse_chunk", "analyse_fine_chunk"]
+    assert run.calls[1][1] == boxes[:2]
+    a, b, c = result.cells
+    assert a.verdict == "parks" and a.reason.endswith("(fine pass)")
+    assert b.verdict == "parks-short" and b.reason == "every run parks without contact; " \
+        "may miss aligned"
+    assert c.verdict == "parks-short" and "fine pass" not in c.reason
+    assert result.notes == [f"fine pass: 2 cells of the smallest size analysed again with "
+                            f"{FINE_CAPS}x the lane caps and {FINE_SLICES}x the slices; "
+                            "0 of 0 undecided decided, 1 of 2 parks-short proved to park "
+                            "meeting every criterion"]

@@ -759,14 +759,30 @@ def _decided(box: Box, verdict: str, reason: str, row: dict[str, Any], table: Ta
     return CellVerdict(box, verdict, reason, worst)
 
 
+def _maybe_short(row: dict[str, Any]) -> bool:
+    """Whether a criterion of a parking cell may fail and may also pass (undecided, not
+    failing in every run): what the fine pass may yet prove."""
+    return any(v and row["crit_pass"].get(k, False) for k, v in row["crit_fail"].items())
+
+
+#: a cell for the fine pass: box, the first passes' reason, and their verdict if they
+#: decided it (``parks-short`` with an undecided criterion), kept unless bettered
+Again = tuple[Box, str, CellVerdict | None]
+
+
 def _fine_pass(spec: CertifySpec, table: Table, run: Runner, workers: int,
-               cells: list[tuple[Box, str]], room: int, done: list[CellVerdict],
+               cells: list[Again], room: int, done: list[CellVerdict],
                to_try: list[tuple[Box, str]], notes: list[str]) -> int:
-    """The fine pass over ``cells`` (as many as the budget's ``room`` allows): each
-    decided one goes to ``done``, the others (and those left out) to ``to_try``;
-    returns the cells analysed."""
+    """The fine pass over ``cells`` (as many as the budget's ``room`` allows): each cell
+    it decides goes to ``done``, the others (and those left out) to ``to_try``; a cell
+    the first passes decided keeps their verdict unless the fine pass proves ``parks``
+    (both are sound: the better one stands). Returns the cells analysed."""
     now, left = cells[:max(room, 0)], cells[max(room, 0):]
-    to_try.extend(left)
+    for box, reason, first in left:
+        if first is not None:
+            done.append(first)
+        else:
+            to_try.append((box, reason))
     if left:
         notes.append(f"budget exhausted: {len(left)} cells not analysed in the fine pass")
     if not now:
@@ -774,20 +790,29 @@ def _fine_pass(spec: CertifySpec, table: Table, run: Runner, workers: int,
     parts: list[list[dict[str, Any]]] = []
     note("certify (fine pass)", 0, len(now))
     size = max(1, spec.batch_cells // FINE_CAPS)
-    for part in run(spec, _chunks([b for b, _ in now], size, workers, interleave=True),
+    for part in run(spec, _chunks([b for b, _r, _f in now], size, workers, interleave=True),
                     fn=analyse_fine_chunk):
         parts.append(part)
         note("certify (fine pass)", sum(len(p) for p in parts), len(now))
-    decided = 0
-    for (box, _first), row in zip(now, _unchunk(parts), strict=True):
+    decided = proved = 0
+    for (box, _why, first), row in zip(now, _unchunk(parts), strict=True):
         verdict, reason, _refine = classify(row, table)
-        if verdict is None:
+        if first is not None:
+            better = verdict == "parks"
+            proved += better
+            done.append(_decided(box, "parks", reason + " (fine pass)", row, table)
+                        if better else first)
+        elif verdict is None:
             to_try.append((box, reason + ", in the fine pass too,"))
         else:
             decided += 1
             done.append(_decided(box, verdict, reason + " (fine pass)", row, table))
+    short = sum(1 for _b, _r, f in now if f is not None)
     notes.append(f"fine pass: {len(now)} cells of the smallest size analysed again with "
-                 f"{FINE_CAPS}x the lane caps and {FINE_SLICES}x the slices; {decided} decided")
+                 f"{FINE_CAPS}x the lane caps and {FINE_SLICES}x the slices; "
+                 f"{decided} of {len(now) - short} undecided decided"
+                 + (f", {proved} of {short} parks-short proved to park meeting every "
+                    "criterion" if short else ""))
     return len(now)
 
 
@@ -805,7 +830,7 @@ def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
     todo = grid(spec) if boxes is None else list(boxes)
     done: list[CellVerdict] = []
     to_try: list[tuple[Box, str]] = []
-    again: list[tuple[Box, str]] = []  # for the fine pass
+    again: list[Again] = []  # for the fine pass
     analysed = 0
     notes: list[str] = []
     while todo:
@@ -830,7 +855,13 @@ def certify(spec: CertifySpec, table: Table, *, runner: Runner | None = None,
             if halves:
                 todo.extend(halves)
             elif verdict is None:
-                (again if refine and spec.fine_pass else to_try).append((box, reason))
+                if refine and spec.fine_pass:
+                    again.append((box, reason, None))
+                else:
+                    to_try.append((box, reason))
+            elif verdict == "parks-short" and spec.fine_pass and _maybe_short(row) \
+                    and not split(box, spec.min_cell):
+                again.append((box, reason, _decided(box, verdict, reason, row, table)))
             else:
                 done.append(_decided(box, verdict, reason, row, table))
     if again:
