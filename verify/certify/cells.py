@@ -115,7 +115,8 @@ class CertifySpec:
     fine_pass : bool
         Analyse once more, with finer joins and slices (:meth:`reach_config` with
         ``fine``), each cell of ``min_cell`` where a contact, an error or an
-        invariant failure stays possible, before the counterexample search.
+        invariant failure stays possible, before the counterexample search, and each
+        ``parks-short`` cell of ``min_cell`` whose criterion may fail and may pass.
     """
 
     rules: str
@@ -155,7 +156,8 @@ class CertifySpec:
         branch (a lane that stops a scan later, latches another value) keep a box of
         their own further on. Every join is still a hull and every slicing a cover,
         so the fine pass is as sound as the first; it costs more per cell, and runs
-        only on the cells the first passes left undecided."""
+        only on the cells the first passes left undecided or ``parks-short`` with an
+        undecided criterion (:attr:`fine_pass`)."""
         cfg = ReachConfig(dt=self.dt, t_max=self.t_max, phases=self.phases,
                           laser_abs=self.laser_abs, laser_rel=self.laser_rel,
                           compass=self.compass, odometer_rel=self.odometer_rel)
